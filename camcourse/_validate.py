@@ -22,6 +22,10 @@ __all__ = [
     "as_camera",
     "as_int_pair",
     "as_int_in_range",
+    "as_int_at_least",
+    "as_positive_scalar",
+    "as_vector",
+    "as_bool",
     "as_scalar_in_range",
     "broadcast_shape",
 ]
@@ -105,6 +109,168 @@ def as_finite_scalar(a, name: str) -> float:
     if arr.ndim != 0:
         raise ValueError(f"{name} must be a scalar, got shape {_shape_str(arr.shape)}")
     return float(arr)
+
+
+def as_positive_scalar(a, name: str, *, allow_zero: bool = False) -> float:
+    """Check a single finite real number that is > 0 (or >= 0 with ``allow_zero``).
+
+    One call for the check that a length, a tolerance or an exposure time
+    needs: a real scalar (not a bool, not a string, not an array), finite,
+    and positive.
+
+    Parameters
+    ----------
+    a : object
+        The value to check.
+    name : str
+        The argument's name, used in the error message.
+    allow_zero : bool, optional
+        Accept 0 as well (for quantities such as a dark current or a margin).
+
+    Returns
+    -------
+    float
+        ``a`` as a Python float.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` is not a real scalar, is NaN or inf, or is not positive.
+
+    Examples
+    --------
+    >>> as_positive_scalar(2, "tol")
+    2.0
+    >>> as_positive_scalar(0.0, "margin", allow_zero=True)
+    0.0
+    >>> as_positive_scalar(-1.5, "tol")
+    Traceback (most recent call last):
+        ...
+    ValueError: tol must be > 0, got -1.5
+    """
+    return float(as_positive(as_finite_scalar(a, name), name, allow_zero=allow_zero))
+
+
+def _is_integer(a) -> bool:
+    # bool is an Integral in Python, but True is never meant as a count
+    return isinstance(a, (numbers.Integral, np.integer)) and not isinstance(a, (bool, np.bool_))
+
+
+def as_int_at_least(a, minimum: int, name: str) -> int:
+    """Check an integer (not a bool, not a float) with ``a >= minimum``.
+
+    The rule is the one :func:`as_int_in_range` and :func:`as_int_pair`
+    apply: Python and numpy integers pass; ``True``, ``2.0`` and ``2.5`` do
+    not, since a float count is nearly always a slip (a division that should
+    have been ``//``).
+
+    Parameters
+    ----------
+    a : object
+        The value to check.
+    minimum : int
+        The smallest value accepted.
+    name : str
+        The argument's name, used in the error message.
+
+    Returns
+    -------
+    int
+        ``a`` as a Python int.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` is not an integer or is below ``minimum``.
+
+    Examples
+    --------
+    >>> as_int_at_least(np.int64(20), 1, "max_iterations")
+    20
+    >>> as_int_at_least(True, 1, "max_iterations")
+    Traceback (most recent call last):
+        ...
+    ValueError: max_iterations must be an integer >= 1, got True
+    """
+    if not _is_integer(a) or a < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {a!r}")
+    return int(a)
+
+
+def as_vector(a, n: int, name: str) -> np.ndarray:
+    """Check a finite real vector of exactly ``n`` entries, shape ``(n,)``.
+
+    Parameters
+    ----------
+    a : array_like
+        The value to check, e.g. a rotation vector (``n = 3``) or the
+        distortion coefficients ``(k1, k2)`` (``n = 2``).
+    n : int
+        The required length.
+    name : str
+        The argument's name, used in the error message.
+
+    Returns
+    -------
+    (n,) ndarray of float
+        A float copy or view of ``a``.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` is not numeric, not finite, or not of shape ``(n,)``.
+
+    Examples
+    --------
+    >>> as_vector([1, 2, 3], 3, "rotvec")
+    array([1., 2., 3.])
+    >>> as_vector([[1, 2, 3]], 3, "rotvec")
+    Traceback (most recent call last):
+        ...
+    ValueError: rotvec must have shape (3,), got (1, 3)
+    """
+    arr = as_float_array(a, name)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {_shape_str(arr.shape)}")
+    return arr
+
+
+def as_bool(a, name: str) -> bool:
+    """Check a flag: a Python ``bool`` or a numpy bool, nothing else.
+
+    ``0``, ``1``, ``"yes"`` and ``None`` are refused, because a flag passed in
+    the wrong position (``f(x, 0.5)`` for ``f(x, flag)``) must not pass as
+    "true".
+
+    Parameters
+    ----------
+    a : object
+        The value to check.
+    name : str
+        The argument's name, used in the error message.
+
+    Returns
+    -------
+    bool
+        ``a`` as a Python bool.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` is not a bool.
+
+    Examples
+    --------
+    >>> as_bool(np.bool_(True), "return_jacobian")
+    True
+    >>> as_bool(1, "return_jacobian")
+    Traceback (most recent call last):
+        ...
+    ValueError: return_jacobian must be True or False, got 1
+    """
+    if not isinstance(a, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {a!r}")
+    return bool(a)
 
 
 def as_rng(rng) -> np.random.Generator:
