@@ -284,7 +284,7 @@ def as_rng(rng) -> np.random.Generator:
 
 def as_int_in_range(a, name: str, lo: int, hi: int) -> int:
     """Check an integer (not a bool, not a float) with ``lo <= a <= hi``."""
-    if isinstance(a, bool) or not isinstance(a, (numbers.Integral, np.integer)) or not lo <= a <= hi:
+    if not _is_integer(a) or not lo <= a <= hi:
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {a!r}")
     return int(a)
 
@@ -321,8 +321,7 @@ def as_int_pair(value, name: str, labels: str = "(cols, rows)", minimum: int = 1
 
     ``kind`` replaces the words ``integers >= minimum`` in the message.
     """
-    ok = isinstance(value, (tuple, list, np.ndarray)) and len(value) == 2 and all(
-        isinstance(v, (numbers.Integral, np.integer)) and not isinstance(v, bool) for v in value)
+    ok = isinstance(value, (tuple, list, np.ndarray)) and len(value) == 2 and all(_is_integer(v) for v in value)
     if not ok or min(int(v) for v in value) < minimum:
         raise ValueError(f"{name} must be a pair {labels} of {kind or f'integers >= {minimum}'}, "
                          f"got {value!r}")
@@ -330,9 +329,38 @@ def as_int_pair(value, name: str, labels: str = "(cols, rows)", minimum: int = 1
 
 
 def as_camera(camera, name: str = "camera"):
-    """Check that ``camera`` is a :class:`camcourse.camera.Camera`."""
-    from .camera import Camera  # imported here: camera.py itself uses this module
+    """Check that ``camera`` is a :class:`camcourse.camera.Camera` (or a subclass).
 
-    if not isinstance(camera, Camera):
+    The class is recognised by its module and name along the MRO instead of
+    by ``isinstance``, so that this module imports nothing from the package:
+    ``camera`` depends on ``_validate``, and an import the other way would
+    close a cycle.
+
+    Parameters
+    ----------
+    camera : object
+        The value to check.
+    name : str, optional
+        The argument's name, used in the error message.
+
+    Returns
+    -------
+    Camera
+        ``camera`` itself.
+
+    Raises
+    ------
+    ValueError
+        If ``camera`` is not a Camera.
+
+    Examples
+    --------
+    >>> as_camera("pinhole")
+    Traceback (most recent call last):
+        ...
+    ValueError: camera must be a camcourse.camera.Camera, got str
+    """
+    if not any(cls.__module__ == "camcourse.camera" and cls.__qualname__ == "Camera"
+               for cls in type(camera).__mro__):
         raise ValueError(f"{name} must be a camcourse.camera.Camera, got {type(camera).__name__}")
     return camera

@@ -8,15 +8,17 @@ minus bools, which the layer refuses on purpose.
 
 from __future__ import annotations
 
+import ast
 import operator
 from fractions import Fraction
 from decimal import Decimal
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from camcourse import _validate
-from camcourse._validate import as_bool, as_int_at_least, as_positive_scalar, as_vector
+from camcourse._validate import as_bool, as_camera, as_int_at_least, as_positive_scalar, as_vector
 
 
 # ------------------------------------------------------------ as_positive_scalar
@@ -146,6 +148,45 @@ def test_bool_accepts(value):
 def test_bool_refuses(value):
     with pytest.raises(ValueError, match=r"^flag must be True or False, got "):
         as_bool(value, "flag")
+
+
+# ------------------------------------------------------------------ as_camera
+def test_camera_check_accepts_cameras_and_subclasses_only():
+    from camcourse.camera import Camera
+
+    params = dict(rotvec=[0, 0, 0], t=[0, 0, -10], pi=[320, 240], s=[800, 800])
+    cam = Camera(**params)
+    assert as_camera(cam) is cam
+
+    class Sub(Camera):
+        pass
+
+    sub = Sub(**params)
+    assert as_camera(sub, "initial") is sub
+
+    class Camera2:          # same name, other module: refused, as isinstance would
+        pass
+
+    Camera2.__qualname__ = "Camera"
+    for bad in (Camera2(), None, "camera", {"s": [1, 1]}):
+        with pytest.raises(ValueError, match=r"^initial must be a camcourse\.camera\.Camera, got "):
+            as_camera(bad, "initial")
+
+
+# ------------------------------------------------------------------- structure
+def test_validate_is_a_leaf():
+    # _validate sits under every module; importing camcourse from it, even inside a
+    # function, would close a cycle (camera -> _validate -> camera)
+    tree = ast.parse(Path(_validate.__file__).read_text())
+    names = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            names.append("." * node.level + (node.module or ""))
+        elif isinstance(node, ast.Import):
+            names.extend(alias.name for alias in node.names)
+    assert names, "no import found: the parse went wrong"
+    inside = [n for n in names if n.startswith(".") or n.split(".")[0] == "camcourse"]
+    assert not inside, inside
 
 
 # ------------------------------------------------------------------- exports
