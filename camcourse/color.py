@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_float_array, as_int_in_range, as_positive, as_finite_scalar
+from ._validate import as_float_array, as_int_in_range, as_positive, as_positive_scalar
 from .sensor import Sensor
 
 __all__ = [
@@ -476,7 +476,7 @@ def psnr(a, b, data_range):
         raise ValueError(f"a and b must have the same shape, got {a.shape} and {b.shape}")
     if a.size == 0:
         raise ValueError("a and b must not be empty")
-    rng_ = as_positive(as_finite_scalar(data_range, "data_range"), "data_range")
+    rng_ = as_positive_scalar(data_range, "data_range")
     mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
     if mse == 0.0:
         return float("inf")

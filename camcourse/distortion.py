@@ -35,13 +35,12 @@ References
 
 from __future__ import annotations
 
-import numbers
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from ._validate import as_finite_scalar, as_float_array, as_points, as_positive
+from ._validate import as_float_array, as_int_at_least, as_points, as_positive_scalar
 
 __all__ = ["radial_factor", "distort", "undistort", "max_radius"]
 
@@ -233,9 +232,8 @@ def undistort(y: ArrayLike, k: ArrayLike, method: str = "newton", *, tol: float 
     k = _as_dist(k)
     if method not in ("newton", "brent"):
         raise ValueError(f"method must be 'newton' or 'brent', got {method!r}")
-    tol = float(as_positive(as_finite_scalar(tol, "tol"), "tol"))
-    if isinstance(max_iterations, bool) or not isinstance(max_iterations, numbers.Integral) or max_iterations < 1:
-        raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
+    tol = as_positive_scalar(tol, "tol")
+    max_iterations = as_int_at_least(max_iterations, 1, "max_iterations")
     if k.size == 5:
         if method == "brent":
             raise ValueError("method='brent' inverts the radial model (k of shape (2,)) only; "

@@ -23,11 +23,9 @@ same order as ``xi = (column, row)`` and ``pi``), the result has shape
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 
-from ._validate import (as_camera, as_finite_scalar, as_float_array, as_int_pair, as_positive, as_rng,
+from ._validate import (as_camera, as_float_array, as_int_in_range, as_int_pair, as_positive_scalar, as_rng,
                         as_scalar_in_range)
 from .camera import Camera
 from .distortion import max_radius, radial_factor
@@ -279,15 +277,13 @@ def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=
     """
     if not isinstance(target, Target):
         raise ValueError(f"target must be a camcourse.targets.Target, got {type(target).__name__}")
-    if not (isinstance(supersample, (numbers.Integral, np.integer)) and not isinstance(supersample, bool)
-            and 1 <= supersample <= 16):
-        raise ValueError(f"supersample must be an integer in [1, 16], got {supersample!r}")
+    supersample = as_int_in_range(supersample, "supersample", 1, 16)
     dark, light, background = (as_scalar_in_range(v, name, 0.0, 1.0) for v, name in
                                ((dark, "dark"), (light, "light"), (background, "background")))
     if noise is not None and not callable(noise):
         raise ValueError(f"noise must be a callable noise(image, rng) or None, got {type(noise).__name__}")
     if defocus is not None:
-        defocus = as_positive(as_finite_scalar(defocus, "defocus"), "defocus", allow_zero=True)
+        defocus = as_positive_scalar(defocus, "defocus", allow_zero=True)
     x, valid = pixel_rays(camera, image_size)
     # Derivatives of x across pixels, for the first-order step to each sub-sample.
     # Invalid pixels are NaN and stay black; the differences of a valid pixel next to one
@@ -374,8 +370,8 @@ def sensor_noise(sensor, peak_flux, exposure_time):
     >>> out.shape, bool(0.1 < out.mean() < 0.2), bool(out.std() > 0)
     ((50, 50), True, True)
     """
-    peak_flux = as_positive(as_finite_scalar(peak_flux, "peak_flux"), "peak_flux")
-    exposure_time = as_positive(as_finite_scalar(exposure_time, "exposure_time"), "exposure_time")
+    peak_flux = as_positive_scalar(peak_flux, "peak_flux")
+    exposure_time = as_positive_scalar(exposure_time, "exposure_time")
     if not hasattr(sensor, "capture") or not hasattr(sensor, "max_dn"):
         raise ValueError(f"sensor must be a camcourse.sensor.Sensor, got {type(sensor).__name__}")
 

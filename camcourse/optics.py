@@ -54,7 +54,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage, signal
 
-from ._validate import as_finite_scalar, as_float_array, as_positive, broadcast_shape
+from ._validate import (as_finite_scalar, as_float_array, as_int_at_least, as_positive, as_positive_scalar,
+                        broadcast_shape)
 
 __all__ = [
     "f_number",
@@ -688,8 +689,8 @@ def blur_by_depth(image: ArrayLike, depth: ArrayLike, focal_length: float, f_num
             f"columns), got {tuple(z.shape)}")
     f = as_finite_scalar(focal_length, "focal_length")
     n = as_finite_scalar(f_number, "f_number")
-    pitch = as_finite_scalar(pixel_pitch, "pixel_pitch")
-    as_positive(pitch, "pixel_pitch")
+    pitch = as_positive_scalar(pixel_pitch, "pixel_pitch")
+    max_layers = as_int_at_least(max_layers, 1, "max_layers")
     levels = np.unique(z)
     if levels.size > max_layers:
         raise ValueError(

@@ -32,10 +32,11 @@ import numpy as np
 from scipy.special import ndtr
 
 from ._validate import (
-    as_finite_scalar,
     as_float_array,
+    as_int_at_least,
     as_int_in_range,
     as_positive,
+    as_positive_scalar,
     as_rng,
     as_scalar_in_range,
 )
@@ -66,10 +67,8 @@ _CHUNK = 1 << 16
 
 
 def _gamma_args(v, gamma, v_max):
-    gamma = as_finite_scalar(gamma, "gamma")
-    as_positive(gamma, "gamma")
-    v_max = as_finite_scalar(v_max, "v_max")
-    as_positive(v_max, "v_max")
+    gamma = as_positive_scalar(gamma, "gamma")
+    v_max = as_positive_scalar(v_max, "v_max")
     v = as_float_array(v, "v")
     if v.size and (v.min() < 0 or v.max() > v_max):
         raise ValueError(f"v must lie in [0, v_max] = [0, {v_max:g}], "
@@ -219,10 +218,9 @@ class Sensor:
             "bits": as_int_in_range(self.bits, "bits", 1, 16),
         }
         for name in ("pixel_area", "full_well", "gain", "iso", "base_iso", "gamma"):
-            checked[name] = as_positive(as_finite_scalar(getattr(self, name), name), name)
+            checked[name] = as_positive_scalar(getattr(self, name), name)
         for name in ("dark_current", "read_noise"):
-            checked[name] = as_positive(as_finite_scalar(getattr(self, name), name), name,
-                                        allow_zero=True)
+            checked[name] = as_positive_scalar(getattr(self, name), name, allow_zero=True)
         max_dn = 2 ** checked["bits"] - 1
         checked["black_level"] = as_scalar_in_range(
             self.black_level, "black_level", 0.0, float(max_dn), hi_open=True)
@@ -342,8 +340,7 @@ class Sensor:
         127
         """
         flux = as_positive(photon_flux, "photon_flux", allow_zero=True)
-        t = as_positive(as_finite_scalar(exposure_time, "exposure_time"), "exposure_time",
-                        allow_zero=True)
+        t = as_positive_scalar(exposure_time, "exposure_time", allow_zero=True)
         gen = as_rng(rng)
         out_shape = np.shape(flux)
         if shape is not None:
@@ -430,8 +427,7 @@ class Sensor:
     # ------------------------------------------------------------------ theory
     def _moments(self, photon_flux, exposure_time):
         flux = as_positive(photon_flux, "photon_flux", allow_zero=True)
-        t = as_positive(as_finite_scalar(exposure_time, "exposure_time"), "exposure_time",
-                        allow_zero=True)
+        t = as_positive_scalar(exposure_time, "exposure_time", allow_zero=True)
         lam = np.asarray(self._mean_electrons(np.asarray(flux, np.float64), t))
         K = self.system_gain
         mu = self.black_level + K * lam
@@ -703,12 +699,10 @@ def photon_transfer_curve(sensor, flux_levels, exposure_time, rng=None, *, shape
     as_positive(levels, "flux_levels", allow_zero=True)
     if levels.size < 2:
         raise ValueError(f"flux_levels must hold at least 2 levels for a fit, got {levels.size}")
-    t = as_positive(as_finite_scalar(exposure_time, "exposure_time"), "exposure_time")
-    ok = isinstance(shape, (tuple, list)) and len(shape) >= 1 and all(
-        isinstance(n, (numbers.Integral, np.integer)) and not isinstance(n, bool) and n >= 1 for n in shape)
-    if not ok:
+    t = as_positive_scalar(exposure_time, "exposure_time")
+    if not isinstance(shape, (tuple, list)) or len(shape) < 1:
         raise ValueError(f"shape must be a tuple of integers >= 1 (the flat-frame size), got {shape!r}")
-    shape = tuple(int(n) for n in shape)
+    shape = tuple(as_int_at_least(n, 1, f"shape[{i}]") for i, n in enumerate(shape))
     gen = as_rng(rng)
 
     all_levels = np.concatenate([[0.0], levels])

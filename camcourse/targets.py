@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import as_finite_scalar, as_float_array, as_int_pair, as_points, as_positive
+from ._validate import as_float_array, as_int_pair, as_points, as_positive_scalar
 
 __all__ = [
     "checkerboard",
@@ -48,7 +48,7 @@ def _margin(margin, default: float) -> float:
     """The blank border of a sheet: ``default`` for None, else a finite value >= 0."""
     if margin is None:
         return default
-    return as_positive(as_finite_scalar(margin, "margin"), "margin", allow_zero=True)
+    return as_positive_scalar(margin, "margin", allow_zero=True)
 
 
 def _unit(v, name: str) -> np.ndarray:
@@ -193,7 +193,7 @@ class CheckerPlane(TargetPlane):
     def __post_init__(self):
         super().__post_init__()
         object.__setattr__(self, "squares", _grid_size(self.squares, "squares"))
-        object.__setattr__(self, "square", as_positive(as_finite_scalar(self.square, "square"), "square"))
+        object.__setattr__(self, "square", as_positive_scalar(self.square, "square"))
 
     def is_dark(self, a, b):
         i = np.floor(np.asarray(a) / self.square)
@@ -243,8 +243,8 @@ class CirclePlane(TargetPlane):
         super().__post_init__()
         set_ = object.__setattr__
         set_(self, "grid", _grid_size(self.grid, "grid"))
-        set_(self, "spacing", as_positive(as_finite_scalar(self.spacing, "spacing"), "spacing"))
-        set_(self, "radius", as_positive(as_finite_scalar(self.radius, "radius"), "radius"))
+        set_(self, "spacing", as_positive_scalar(self.spacing, "spacing"))
+        set_(self, "radius", as_positive_scalar(self.radius, "radius"))
         if not self.radius < self.spacing / 2:
             raise ValueError(f"radius must be < spacing / 2 = {self.spacing / 2:g} so that circles do "
                              f"not touch, got {self.radius:g}")
@@ -324,7 +324,7 @@ class Target:
         ((54, 3), (10, 7), [-25.0, 275.0, -25.0, 200.0])
         """
         cols, rows = _grid_size(inner_corners, "inner_corners")
-        square = as_positive(as_finite_scalar(square, "square"), "square")
+        square = as_positive_scalar(square, "square")
         m = _margin(margin, square)
         plane = CheckerPlane(origin=(-square, -square, 0.0), u=(1.0, 0, 0), v=(0, 1.0, 0),
                              extent=(-m, (cols + 1) * square + m, -m, (rows + 1) * square + m),
@@ -362,7 +362,7 @@ class Target:
         [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]]
         """
         cols, rows = _grid_size(inner_corners, "inner_corners")
-        square = as_positive(as_finite_scalar(square, "square"), "square")
+        square = as_positive_scalar(square, "square")
         m = _margin(margin, square)
         n_u, n_v = cols + 1, rows + 1
         # No margin along the fold: the two sheets meet there.
@@ -445,7 +445,7 @@ def checkerboard(inner_corners=(9, 6), square=1.0):
     [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0]]
     """
     cols, rows = _grid_size(inner_corners, "inner_corners")
-    square = as_positive(as_finite_scalar(square, "square"), "square")
+    square = as_positive_scalar(square, "square")
     col, row = _lattice(cols, rows)
     return np.stack([col * square, row * square, np.zeros_like(col)], axis=-1)
 
@@ -493,7 +493,7 @@ def two_plane_target(inner_corners=(9, 6), square=1.0):
     3
     """
     cols, rows = _grid_size(inner_corners, "inner_corners")
-    square = as_positive(as_finite_scalar(square, "square"), "square")
+    square = as_positive_scalar(square, "square")
     col, row = _lattice(cols, rows)
     zero = np.zeros_like(col)
     face0 = np.stack([(col + 1) * square, row * square, zero], axis=-1)
@@ -527,8 +527,8 @@ def circle_grid(grid=(7, 5), spacing=1.0, radius=0.3):
     ((12, 3), 0.5, [2.0, 2.0, 0.0])
     """
     cols, rows = _grid_size(grid, "grid")
-    spacing = as_positive(as_finite_scalar(spacing, "spacing"), "spacing")
-    radius = as_positive(as_finite_scalar(radius, "radius"), "radius")
+    spacing = as_positive_scalar(spacing, "spacing")
+    radius = as_positive_scalar(radius, "radius")
     if not radius < spacing / 2:
         raise ValueError(f"radius must be < spacing / 2 = {spacing / 2:g} so that circles do not "
                          f"touch, got {radius:g}")

@@ -509,6 +509,10 @@ def test_blur_by_depth_constant_image_stays_constant():
     (lambda: blur_by_depth(np.zeros((4, 4)), np.arange(1.0, 17.0).reshape(4, 4), 50.0, 2.0,
                            1e3, 0.01, max_layers=8),
      r"at most max_layers=8 distinct values, got 16; quantize"),
+    (lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.01, max_layers=8.0),
+     r"max_layers must be an integer >= 1, got 8\.0"),
+    (lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.01, max_layers=True),
+     r"max_layers must be an integer >= 1, got True"),
     (lambda: blur_by_depth(np.zeros(4), np.ones(4), 50.0, 2.0, 1e3, 0.01), r"image must have shape"),
 ])
 def test_bad_input_raises(call, match):

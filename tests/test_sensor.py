@@ -416,6 +416,12 @@ class TestPhotonTransferCurve:
             photon_transfer_curve(s, self.LEVELS, 0.0)
         with pytest.raises(ValueError, match="at least 2 levels"):
             photon_transfer_curve(s, [0.0, 1e6], 1.0, rng=0, shape=(16, 16))
+        with pytest.raises(ValueError, match=r"shape must be a tuple of integers >= 1 \(the flat-frame size\)"):
+            photon_transfer_curve(s, self.LEVELS, 1.0, shape=16)
+        with pytest.raises(ValueError, match=r"shape\[1\] must be an integer >= 1, got 16\.0"):
+            photon_transfer_curve(s, self.LEVELS, 1.0, shape=(16, 16.0))
+        with pytest.raises(ValueError, match=r"shape\[0\] must be an integer >= 1, got True"):
+            photon_transfer_curve(s, self.LEVELS, 1.0, shape=(True, 16))
 
 
 # ------------------------------------------------------------ pixel integration
