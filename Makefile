@@ -11,7 +11,7 @@ PIP    := $(PY) -m pip install --quiet --require-hashes
 STAMP  := $(VENV)/.installed-stamp
 ROLES  := lab grade docs test
 
-.PHONY: lab test bench figures site student-edition lock clean
+.PHONY: lab test test-fast bench figures site student-edition lock clean
 
 # The venv itself, with the pinned pip and setuptools (the editable install builds without isolation).
 $(VENV)/.build-stamp: locks/build.txt
@@ -36,6 +36,11 @@ lab: $(VENV)/.lab-stamp
 test: $(STAMP)
 	@command -v bwrap >/dev/null || echo "note: bubblewrap (bwrap) not found: camcourse grade refuses to grade without it and its sandbox tests skip (apt-get install bubblewrap)"
 	MPLBACKEND=Agg $(PY) -m pytest
+
+# The fast unit subset (about a minute): no long runs, no browser, no notebooks, no real photographs.
+# Same as `pytest --fast`; the markers are listed in pyproject.toml ([tool.pytest.ini_options]).
+test-fast: $(STAMP)
+	MPLBACKEND=Agg $(PY) -m pytest -m "not slow and not browser and not notebooks and not data"
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/run.py

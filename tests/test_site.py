@@ -15,14 +15,15 @@ import importlib.util
 import inspect
 import json
 import re
-import shutil
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
 import pytest
 
+# Building the site takes about a minute: every test here waits for it.
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 LECTURES = sorted(p.stem for p in (ROOT / "notebooks").glob("*.ipynb"))
 EXERCISES = sorted(p.stem for p in (ROOT / "exercises").glob("*.ipynb"))
 # What a widget shows when its JavaScript is missing: its Python repr.
@@ -139,16 +140,16 @@ def test_points_page_links_lectures_and_exercises(site):
     assert "cannot import" in page  # the integrity model
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium is not installed (apt-get install chromium)")
-def test_lecture_pages_render_in_chromium(site, tmp_path):
-    playwright_sync = pytest.importorskip("playwright.sync_api")
+def test_lecture_pages_render_in_chromium(site, chromium, tmp_path):
+    import playwright.sync_api as playwright_sync
+
     html, _ = site
     root_url = html.resolve().as_uri() + "/"
     problems = []
     env = {"XDG_CONFIG_HOME": str(tmp_path / "config"), "XDG_CACHE_HOME": str(tmp_path / "cache"),
            "HOME": str(tmp_path), "PATH": "/usr/bin:/bin"}
     with playwright_sync.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, env=env,
+        browser = p.chromium.launch(executable_path=chromium, headless=True, env=env,
                                     args=["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                                           "--disable-component-update", "--no-first-run", "--disable-sync",
                                           "--disable-dev-shm-usage"])
