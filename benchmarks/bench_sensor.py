@@ -3,9 +3,8 @@
 Peers: OpenCV's bilinear Bayer conversion (uint16), colour-demosaicing's
 bilinear and Malvar (2004) implementations, a float32 copy of the RGB result
 (the floor no demosaicer can beat: it must write that much memory), and a plain
-float64 NumPy sensor chain. ``Sensor.capture`` is timed in its default exact
-mode (the 0.6 s target) and with the opt-in ``exact=False`` fast path. Figures
-are printed, not asserted. Run with ``.venv/bin/python benchmarks/bench_sensor.py``.
+float64 NumPy sensor chain; ``Sensor.capture`` (the literal Poisson chain) has
+the 0.6 s target. Figures are printed, not asserted. Run with ``.venv/bin/python benchmarks/bench_sensor.py``.
 """
 
 from __future__ import annotations
@@ -75,22 +74,18 @@ def main():
     sensor = Sensor()
     flux = rng.uniform(0, 35000, (H, W)).astype(np.float32)
     t_exact = best_time(lambda: sensor.capture(flux, 1.0, rng=1), 3)
-    t_fast = best_time(lambda: sensor.capture(flux, 1.0, rng=1, exact=False), 3)
     flux64 = flux.astype(np.float64)
     t_plain = best_time(lambda: plain_numpy_capture(sensor, flux64, 1.0, np.random.default_rng(1)), 2)
     rows += [
-        ("Sensor.capture (exact)", t_exact, "plain float64 numpy chain", t_plain),
-        ("Sensor.capture exact=False", t_fast, "plain float64 numpy chain", t_plain),
+        ("Sensor.capture", t_exact, "plain float64 numpy chain", t_plain),
     ]
 
     print(f"{W} x {H} frame; best of several runs, seconds; ratio = camcourse / peer")
     print(f"{'name':28s} {'camcourse':>10s}  {'peer':32s} {'peer time':>10s} {'ratio':>7s}")
     for name, ours, peer, theirs in rows:
         print(f"{name:28s} {ours:10.3f}  {peer:32s} {theirs:10.3f} {ours / theirs:7.2f}")
-    print(f"Sensor.capture: default exact Poisson chain; exact=False is the opt-in fast path, "
-          f"{t_exact / t_fast:.1f}x quicker here")
     print("targets: demosaic_bilinear <= 0.15 s, demosaic_malvar <= 0.5 s, "
-          "Sensor.capture (default, exact) <= 0.6 s")
+          "Sensor.capture <= 0.6 s")
 
 
 if __name__ == "__main__":

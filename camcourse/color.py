@@ -356,7 +356,7 @@ def _check_sensor(sensor):
     return sensor
 
 
-def three_sensor_capture(rgb_flux, sensor, exposure_time, rng=None, *, exact=True):
+def three_sensor_capture(rgb_flux, sensor, exposure_time, rng=None):
     """Photograph a scene with a 3-sensor camera (App. A, Figure 11 (a)).
 
     The beam splitter sends each band to its own sensor, so every pixel
@@ -373,10 +373,6 @@ def three_sensor_capture(rgb_flux, sensor, exposure_time, rng=None, *, exact=Tru
         Seconds, >= 0.
     rng : numpy.random.Generator, int or None
         Source of randomness.
-    exact : bool, optional
-        Passed to :meth:`Sensor.capture`: True (default) draws the exact
-        Poisson chain, False the faster moment-matched Gaussian (for live
-        widgets on big frames).
 
     Returns
     -------
@@ -390,11 +386,10 @@ def three_sensor_capture(rgb_flux, sensor, exposure_time, rng=None, *, exact=Tru
     (4, 4, 3)
     """
     flux = _check_rgb_flux(rgb_flux)
-    return _check_sensor(sensor).capture(flux, exposure_time, rng, exact=exact)
+    return _check_sensor(sensor).capture(flux, exposure_time, rng)
 
 
-def bayer_capture(rgb_flux, sensor, exposure_time, pattern="RGGB", method="bilinear", rng=None, *,
-                  exact=True):
+def bayer_capture(rgb_flux, sensor, exposure_time, pattern="RGGB", method="bilinear", rng=None):
     """Photograph a scene with a single Bayer-mosaic sensor and demosaic it (App. A, Figure 11 (b)).
 
     Each pixel sees only the band of its filter (:func:`bayer_mosaic`), the
@@ -418,9 +413,6 @@ def bayer_capture(rgb_flux, sensor, exposure_time, pattern="RGGB", method="bilin
         The demosaicing algorithm (:func:`demosaic_bilinear` or :func:`demosaic_malvar`).
     rng : numpy.random.Generator, int or None
         Source of randomness.
-    exact : bool, optional
-        Passed to :meth:`Sensor.capture` (default True: the exact Poisson
-        chain; False: the faster moment-matched Gaussian).
 
     Returns
     -------
@@ -442,7 +434,7 @@ def bayer_capture(rgb_flux, sensor, exposure_time, pattern="RGGB", method="bilin
     pattern = _check_pattern(pattern)
     if method not in _DEMOSAIC:
         raise ValueError(f"method must be one of {', '.join(_DEMOSAIC)}, got {method!r}")
-    raw = sensor.capture(bayer_mosaic(flux, pattern), exposure_time, rng, exact=exact)
+    raw = sensor.capture(bayer_mosaic(flux, pattern), exposure_time, rng)
     return _DEMOSAIC[method](raw, pattern)
 
 

@@ -23,7 +23,6 @@ Examples
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import matplotlib
@@ -1244,8 +1243,9 @@ def save_all(output_dir="figures", names=None):
     Each figure is drawn under matplotlib's default settings (a user's style
     or ``matplotlibrc`` cannot change the files) with the SVG hash salt fixed,
     and saved without creation date or software version, so the files are
-    byte-for-byte reproducible. A figure whose library module is not
-    installed yet is skipped with a warning.
+    byte-for-byte reproducible. A figure that fails to draw (a broken
+    import included) stops the run with its error: no figure is silently
+    left out.
 
     Parameters
     ----------
@@ -1300,11 +1300,7 @@ def save_all(output_dir="figures", names=None):
         for name, func, formats in FIGURES:
             if wanted is not None and name not in wanted:
                 continue
-            try:
-                fig = func()
-            except ImportError as err:
-                warnings.warn(f"{name} not written: {err}", stacklevel=2)
-                continue
+            fig = func()
             for fmt in formats:
                 path = out / f"{name}.{fmt}"
                 fig.savefig(path, format=fmt, metadata=_METADATA[fmt])

@@ -29,6 +29,7 @@ from ._validate import (as_camera, as_float_array, as_int_in_range, as_int_pair,
                         as_scalar_in_range)
 from .camera import Camera
 from .distortion import max_radius, radial_factor
+from .optics import defocus as _defocus
 from .targets import Target
 
 __all__ = ["look_at", "render_target", "render_checkerboard", "render_circle_grid", "pixel_rays",
@@ -328,7 +329,6 @@ def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=
     total.reshape(-1)[idx] = shade_at(oc, orow, idx).mean(axis=1)
     image = np.where(valid, total, 0.0)
     if defocus:
-        from .optics import defocus as _defocus  # optics is optional at import time
         image = _defocus(image, defocus)
     if noise is not None:
         image = np.asarray(noise(image, as_rng(rng)), dtype=float)

@@ -9,9 +9,8 @@ output curve. This module simulates that chain and predicts its statistics:
 
 - :func:`gamma_correct` / :func:`gamma_expand`: the gamma curve and its inverse.
 - :class:`Sensor`: an immutable pixel model with ``capture`` (a simulated
-  exposure, drawn literally by default; ``exact=False`` is a faster
-  moment-matched approximation for live widgets on big frames),
-  ``expected`` / ``variance`` / ``snr`` (the theory for the same chain).
+  exposure, drawn literally) and ``expected`` / ``variance`` / ``snr`` (the
+  theory for the same chain).
 - :func:`photon_transfer_curve`: the EMVA 1288 way to *measure* the gain from
   pairs of flat frames.
 - :func:`integrate_pixels`: the integrator and sampler boxes of Figure 10.
@@ -50,17 +49,6 @@ __all__ = [
     "integrate_pixels",
 ]
 
-# Sensor.capture draws the notes' chain literally by default (Poisson, then
-# Gaussian read noise). The opt-in fast path (exact=False, for live widgets on
-# big frames) keeps the exact Poisson law below this mean electron count and
-# uses a skewness-matched Gaussian above it. At 100 e- the Poisson excess
-# kurtosis is 0.01, far below what any histogram of a frame can resolve.
-_EXACT_POISSON_BELOW = 100.0
-# The fast path gives continuous electron counts; read noise of 1 e- rms or
-# more smears the Poisson integer comb to a ripple below 1e-8 of the density,
-# so the missing integrality is invisible. Below that, even exact=False draws
-# exactly.
-_FAST_MIN_READ_NOISE = 1.0
 # Pixels per piece of the capture chain (see Sensor.capture): 64k float32
 # values, 256 KiB per intermediate array, a handful of which fit in L2.
 _CHUNK = 1 << 16
@@ -269,7 +257,7 @@ class Sensor:
         # photons on the sensitive area that free an electron, plus dark electrons
         return flux * (t * self.fill_factor * self.quantum_efficiency) + self.dark_current * t
 
-    def capture(self, photon_flux, exposure_time, rng=None, *, shape=None, exact=True):
+    def capture(self, photon_flux, exposure_time, rng=None, *, shape=None):
         """Simulate one exposure through the chain of Figure 10.
 
         In order: (1) photons on the pixel times fill factor and quantum
@@ -283,24 +271,9 @@ class Sensor:
         ``gamma != 1``, applied to the black-subtracted signal with
         ``V_max = 2**bits - 1 - black_level`` and rounded again.
 
-        By default (``exact=True``) the chain is drawn literally: every pixel
-        gets an exact Poisson count of shot plus dark electrons, then Gaussian
-        read noise. This is the right choice for anything whose statistics are
-        looked at closely (figures, tests, photon transfer curves), and it runs
-        a 4000 x 3000 frame in about half a second.
-
-        ``exact=False`` is an opt-in fast path, about 2.5x quicker on large
-        frames, for cases where speed matters more than literalness, e.g. a
-        live widget redrawing a multi-megapixel frame on every slider move.
-        Where the mean count is at least 100 e- and the read noise at least
-        1 e-, steps (2)-(4) are then drawn as one Gaussian with the exact mean
-        and variance of shot plus read noise and a Cornish-Fisher term
-        ``c (z**2 - 1)`` that also matches the Poisson skewness. The Poisson
-        excess kurtosis left unmatched is below 0.01 there, and the read noise
-        hides the integer steps, so the frame's statistics cannot tell the two
-        apart; the individual frames for a given seed differ, though. Darker
-        pixels, or a sensor with read noise below 1 e-, still get the exact
-        Poisson draw.
+        The chain is drawn literally: every pixel gets an exact Poisson count
+        of shot plus dark electrons, then Gaussian read noise; a 4000 x 3000
+        frame takes about half a second.
 
         Parameters
         ----------
@@ -314,10 +287,6 @@ class Sensor:
         shape : tuple of int, optional
             Output shape, broadcast with ``photon_flux`` (e.g. a flat frame
             from a scalar flux).
-        exact : bool, optional
-            True (default): draw every pixel from the exact Poisson law, as in
-            the notes. False: use the moment-matched Gaussian fast path above
-            100 e- (see above), for speed on big frames.
 
         Returns
         -------
@@ -334,9 +303,6 @@ class Sensor:
         >>> bool(np.all(frame == np.round(frame)))      # quantized
         True
         >>> round(float(frame.mean()))                  # black + K (1000 * 0.5 * 0.9 * 0.7 + 0.5)
-        127
-        >>> fast = s.capture(1000.0, 0.5, rng=0, shape=(100, 100), exact=False)
-        >>> round(float(fast.mean()))                   # same statistics, other frame
         127
         """
         flux = as_positive(photon_flux, "photon_flux", allow_zero=True)
@@ -359,53 +325,19 @@ class Sensor:
         # size is fixed, so a given seed always gives the same frame.
         y = np.empty(out_shape, np.float32)
         lam_flat, y_flat = lam.reshape(-1), y.reshape(-1)
-        fast = not exact and self.read_noise >= _FAST_MIN_READ_NOISE
         for start in range(0, lam_flat.size, _CHUNK):
             piece = slice(start, start + _CHUNK)
-            if fast:
-                self._electrons_fast(lam_flat[piece], gen, y_flat[piece])
-            else:
-                self._electrons_exact(lam_flat[piece], gen, y_flat[piece])
+            self._electrons(lam_flat[piece], gen, y_flat[piece])
             self._electrons_to_dn(y_flat[piece])
         return y
 
-    def _electrons_exact(self, lam, gen, out):
-        """Steps (2)-(4), exactly: Poisson shot+dark electrons plus Gaussian read noise."""
+    def _electrons(self, lam, gen, out):
+        """Steps (2)-(4): Poisson shot+dark electrons plus Gaussian read noise."""
         out[...] = gen.poisson(lam)
         if self.read_noise > 0:
             z = gen.standard_normal(lam.shape, dtype=np.float32)
             z *= np.float32(self.read_noise)
             out += z
-
-    def _electrons_fast(self, lam, gen, out):
-        """Steps (2)-(4) as one skewness-matched Gaussian where lam is large.
-
-        With v = lam + read_noise^2 and z standard normal, e = lam + s z + c (z^2 - 1)
-        has mean lam, variance s^2 + 2 c^2 and third central moment
-        6 s^2 c + 8 c^3. Choosing c = lam / (6 v) and s^2 = v - 2 c^2 makes the
-        variance exact and the third moment lam (1 + O(1/v^2)), the Poisson value
-        (the read noise adds nothing to the third moment).
-        """
-        sigma_r = self.read_noise
-        z = gen.standard_normal(lam.shape, dtype=np.float32)
-        v = lam + np.float32(sigma_r * sigma_r)
-        c = lam / v
-        c *= np.float32(1.0 / 6.0)
-        s = c * c
-        s *= -2.0
-        s += v
-        np.sqrt(s, out=s)
-        s *= z
-        np.multiply(z, z, out=out)
-        out -= 1.0
-        out *= c
-        out += s
-        out += lam
-        dark = lam < _EXACT_POISSON_BELOW
-        if dark.any():
-            idx = np.flatnonzero(dark)
-            # z at these pixels fed nothing that is kept: reuse it as their read noise
-            out[idx] = gen.poisson(lam[idx]) + np.float32(sigma_r) * z[idx]
 
     def _electrons_to_dn(self, y):
         """Steps (5)-(8) in place: gain and black level, saturation, quantizer, gamma."""

@@ -364,19 +364,16 @@ class TestCaptures:
         raw = self.SENSOR.capture(bayer_mosaic(flux, "BGGR"), 0.5, rng=4)
         np.testing.assert_array_equal(a, demosaic_malvar(raw, "BGGR"))
 
-    @pytest.mark.parametrize("exact", [True, False])
-    def test_exact_is_passed_to_capture(self, exact):
-        # 2000-20000 photons/s for 0.5 s: hundreds of electrons, where the two
-        # capture modes draw different frames from the same seed
+    def test_captures_pass_the_sensor_chain_through(self):
+        # 2000-20000 photons/s for 0.5 s: hundreds of electrons per pixel and channel
         flux = np.random.default_rng(5).uniform(2000, 20000, (10, 12, 3))
         s = self.SENSOR
-        np.testing.assert_array_equal(three_sensor_capture(flux, s, 0.5, rng=6, exact=exact),
-                                      s.capture(flux, 0.5, rng=6, exact=exact))
-        raw = s.capture(bayer_mosaic(flux, "RGGB"), 0.5, rng=6, exact=exact)
-        np.testing.assert_array_equal(bayer_capture(flux, s, 0.5, rng=6, exact=exact),
-                                      demosaic_bilinear(raw, "RGGB"))
-        other = s.capture(flux, 0.5, rng=6, exact=not exact)
-        assert not np.array_equal(three_sensor_capture(flux, s, 0.5, rng=6, exact=exact), other)
+        np.testing.assert_array_equal(three_sensor_capture(flux, s, 0.5, rng=6),
+                                      s.capture(flux, 0.5, rng=6))
+        raw = s.capture(bayer_mosaic(flux, "RGGB"), 0.5, rng=6)
+        np.testing.assert_array_equal(bayer_capture(flux, s, 0.5, rng=6), demosaic_bilinear(raw, "RGGB"))
+        with pytest.raises(TypeError):          # the fast path is gone (issue 14)
+            three_sensor_capture(flux, s, 0.5, rng=6, exact=False)
 
     def test_bad_input(self):
         s = self.SENSOR

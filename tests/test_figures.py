@@ -31,7 +31,7 @@ def regenerated(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
     start = time.perf_counter()
     with warnings.catch_warnings():
-        warnings.simplefilter("error")          # a skipped figure (missing module) is a failure here
+        warnings.simplefilter("error")          # no figure may be drawn with a warning
         paths = figures.save_all(out)
     return out, paths, time.perf_counter() - start
 
@@ -61,6 +61,17 @@ def test_save_all_writes_every_figure_and_returns_paths(regenerated):
     assert all(p.parent == out and p.stat().st_size > 0 for p in paths)
     assert all(p.stat().st_size < 400_000 for p in paths), "figures should stay small"
     assert seconds >= 0                       # speed is a benchmark matter (benchmarks/), not a test
+
+
+def test_a_figure_that_fails_to_import_stops_save_all(tmp_path, monkeypatch):
+    # issue 14: save_all used to skip such a figure with a warning
+    def broken():
+        raise ImportError("No module named 'camcourse.missing'")
+
+    monkeypatch.setattr(figures, "FIGURES", [("figure_8_gamma", figures.FIGURES[0][1], ("png",)),
+                                              ("figure_broken", broken, ("png",))])
+    with pytest.raises(ImportError, match="camcourse.missing"):
+        figures.save_all(tmp_path)
 
 
 def test_committed_folder_matches_regenerated(regenerated):

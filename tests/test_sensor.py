@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy import stats
 from skimage.measure import block_reduce
 
 from camcourse.sensor import (
@@ -154,24 +153,19 @@ class TestCapture:
         with pytest.raises(ValueError, match="shape must be a tuple of ints broadcastable"):
             s.capture(np.ones(4), 1.0, rng=0, shape=(2, 3))
 
-    @pytest.mark.parametrize("exact", [False, True])
-    def test_deterministic(self, exact):
+    def test_deterministic(self):
         s = Sensor()
         flux = np.linspace(0, 5000, 200).reshape(10, 20)
-        a = s.capture(flux, 0.1, rng=7, exact=exact)
-        b = s.capture(flux, 0.1, rng=np.random.default_rng(7), exact=exact)
+        a = s.capture(flux, 0.1, rng=7)
+        b = s.capture(flux, 0.1, rng=np.random.default_rng(7))
         np.testing.assert_array_equal(a, b)
-        assert not np.array_equal(a, s.capture(flux, 0.1, rng=8, exact=exact))
+        assert not np.array_equal(a, s.capture(flux, 0.1, rng=8))
 
-    def test_default_is_exact(self):
-        # the notes' chain literally unless exact=False is asked for: above
-        # 100 e- the fast path draws a different frame from the same seed
+    def test_is_the_literal_chain(self):
+        # the notes' chain drawn literally: Poisson electrons, then N(0, read_noise^2)
         s = Sensor()
         flux = np.linspace(200, 40000, 600).reshape(20, 30)
         default = s.capture(flux, 1.0, rng=3)
-        np.testing.assert_array_equal(default, s.capture(flux, 1.0, rng=3, exact=True))
-        assert not np.array_equal(default, s.capture(flux, 1.0, rng=3, exact=False))
-        # and exact=True is the plain draw: Poisson electrons, then N(0, read_noise^2)
         gen = np.random.default_rng(3)
         lam = (flux * s.fill_factor * s.quantum_efficiency + s.dark_current).astype(np.float32)
         e = gen.poisson(lam) + s.read_noise * gen.standard_normal(lam.shape, dtype=np.float32)
@@ -243,16 +237,15 @@ class TestMomentsMonteCarlo:
 
     N = 250_000
 
-    @pytest.mark.parametrize("exact", [False, True])
     @pytest.mark.parametrize("iso", [100, 1600])
     @pytest.mark.parametrize("fraction", [0.0, 0.002, 0.02, 0.3, 0.8, 0.98, 1.02, 3.0])
-    def test_mean_and_variance(self, exact, iso, fraction):
+    def test_mean_and_variance(self, iso, fraction):
         s = Sensor(iso=iso)
         # flux giving `fraction` of the saturation signal (dark, exact-Poisson region,
         # linear region, near the clip and beyond it)
         flux = fraction * (s.saturation_dn - s.black_level) / s.system_gain / (
             s.fill_factor * s.quantum_efficiency)
-        y = s.capture(flux, 1.0, rng=11, shape=(self.N,), exact=exact).astype(np.float64)
+        y = s.capture(flux, 1.0, rng=11, shape=(self.N,)).astype(np.float64)
         mean, var = float(s.expected(flux, 1.0)), float(s.variance(flux, 1.0))
         se_mean = math.sqrt(max(var, 1e-12) / self.N)
         assert abs(y.mean() - mean) < 5 * se_mean + 0.02, (y.mean(), mean)
@@ -314,35 +307,6 @@ class TestMomentsMonteCarlo:
         lin, gam = Sensor(), Sensor(gamma=2.2)
         assert float(gam.variance(0.0, 0.0)) > 100 * float(lin.variance(0.0, 0.0))
         assert float(gam.variance(15000.0, 1.0)) < float(lin.variance(15000.0, 1.0))
-
-
-class TestFastPath:
-    """capture(exact=False) replaces Poisson + read noise by a skew-matched Gaussian above 100 e-."""
-
-    @pytest.mark.parametrize("lam", [150.0, 2000.0])
-    def test_skewness_and_distribution_match_exact(self, lam):
-        s = Sensor(iso=1600, dark_current=0.0, quantum_efficiency=1.0, fill_factor=1.0,
-                   full_well=1e6, black_level=1000.0, bits=16)
-        n = 400_000
-        fast = s.capture(lam, 1.0, rng=1, shape=(n,), exact=False).astype(np.float64)
-        exact = s.capture(lam, 1.0, rng=2, shape=(n,)).astype(np.float64)   # the default
-        # electrons: Poisson(lam) + N(0, 9): skewness lam / (lam + 9)^1.5
-        skew = lam / (lam + 9.0) ** 1.5
-        se = math.sqrt(6 / n)
-        assert stats.skew(fast) == pytest.approx(skew, abs=4 * se)
-        assert stats.skew(exact) == pytest.approx(skew, abs=4 * se)
-        assert stats.ks_2samp(fast[:100_000], exact[:100_000]).pvalue > 1e-3
-
-    def test_low_read_noise_stays_exact(self):
-        # no read noise: even the fast path keeps electron counts integer, so at
-        # 1 DN/e- the output is black level plus an exact Poisson count
-        s = Sensor(read_noise=0.0, gain=1.0, dark_current=0.0, quantum_efficiency=1.0,
-                   fill_factor=1.0, full_well=1e6, black_level=0.0, bits=16)
-        y = s.capture(500.0, 1.0, rng=4, shape=(200_000,), exact=False).astype(np.int64)
-        counts = np.bincount(y, minlength=700)[400:600]
-        pmf = stats.poisson.pmf(np.arange(400, 600), 500.0) * len(y)
-        chi2 = np.sum((counts - pmf) ** 2 / pmf)
-        assert chi2 < 300          # 200 bins: mean 200, sd 20
 
 
 # ---------------------------------------------------------- Figure 9 lesson
