@@ -48,14 +48,13 @@ def _grade(paths, out: Path, jobs: int) -> float:
 
 def _grader_side(sources, work: Path) -> tuple:
     """Seconds of the grader's own work per submission (no kernel), and per record rendered."""
-    from camcourse.grading import batch, registry
+    from camcourse.grading import batch, report, submissions
     from camcourse.grading.state import GraderState
 
-    registry._load()
     subs = []
     for src in sources:
         data = src.read_bytes()
-        subs.append(batch._Submission(src.stem, src, data=data, sha256="x", source=str(src)))
+        subs.append(submissions.Submission(src.stem, src, data=data, sha256="x", source=str(src)))
     batch._prepare(subs[0], b"k" * 32)             # imports (IPython's transformer) once
     start = time.perf_counter()
     reps = 3
@@ -69,7 +68,7 @@ def _grader_side(sources, work: Path) -> tuple:
         g = batch.SubmissionGrade(f"student{i:03d}", "0" * 64, exercise="02-rotations",
                                   questions=[batch.QuestionGrade("skew", 1, 1, 8, 8)])
         recs.append(st.save(g.record()))
-    out = batch._Outputs(st, None, work / "render", work / "render" / "fb")
+    out = report.ReportWriter(None, work / "render", work / "render" / "fb")
     start = time.perf_counter()
     records, _ = st.records()
     out.render(records)

@@ -38,7 +38,6 @@ SOURCES = ROOT / "exercises" / "source"
 STUDENT = ROOT / "exercises"
 SEEDS = (101, 202)
 
-registry._load()
 
 
 @functools.lru_cache(maxsize=None)

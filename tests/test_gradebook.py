@@ -27,11 +27,10 @@ import sys
 import time
 from pathlib import Path
 
-import nbformat
 import numpy as np
 import pytest
 
-from camcourse.grading import batch, gradebook, registry
+from camcourse.grading import batch, gradebook, judge, redact, registry, submissions
 from camcourse.grading.batch import collect_submissions, csv_safe, grade_submissions, is_degenerate
 from camcourse.grading.sandbox import QuestionRun, SandboxReport
 from camcourse.grading.state import GraderState, StateError
@@ -42,7 +41,6 @@ SOURCE = ROOT / "exercises" / "source"
 sys.path.insert(0, str(SUBMISSIONS))
 import _build_tb  # noqa: E402
 
-registry._load()
 FULL = {"skew": 1, "rodrigues": 2, "rotvec_from_matrix": 3}
 
 #: What each tb_ submission must score, and why (from what it does).
@@ -421,7 +419,7 @@ def test_partial_answer_keeps_degenerate_credit_in_proportion():
     fail = set(ordinary[:len(ordinary) // 2])        # half the ordinary inputs wrong
     run = QuestionRun(statuses=["ok"] * len(cases),
                       outputs={i: ((2 * expected[i][0]) if i in fail else expected[i][0],) for i in range(len(cases))})
-    g = batch._judge(q, cases, expected, run, [], str)
+    g = judge.judge_question(q, cases, expected, run, [], str)
     n_o, n_d = len(ordinary), len(cases) - len(ordinary)
     p_o = n_o - len(fail)
     assert g.score == pytest.approx(round(q.points * (p_o + n_d * p_o / n_o) / len(cases), 2))
@@ -614,12 +612,12 @@ def test_redactor_cleans_kernel_text(tmp_path, monkeypatch):
     monkeypatch.setenv("CAMCOURSE_TEST_TOKEN", "tok-9d2e7c41aa")
     honest = _write(tmp_path / "ada.ipynb", _nb())
     mine = _write(tmp_path / "bob.ipynb", _nb("tb_degenerate"))
-    subs = [batch._Submission(p.stem, p, data=p.read_bytes()) for p in (honest, mine)]
-    clean = batch._Redactor(subs, [tmp_path])
+    subs = [submissions.Submission(p.stem, p, data=p.read_bytes()) for p in (honest, mine)]
+    clean = redact.Redactor(subs, [tmp_path])
     # A line of ada's solution that bob does not have and the released notebook does not show.
-    ada_line = sorted(batch._code_lines(honest.read_bytes()) - batch._code_lines(mine.read_bytes())
-                      - batch._public_lines())[0]
-    public = next(ln for ln in batch._code_lines(honest.read_bytes()) if ln in batch._public_lines())
+    ada_line = sorted(redact.code_lines(honest.read_bytes()) - redact.code_lines(mine.read_bytes())
+                      - redact.public_lines())[0]
+    public = next(ln for ln in redact.code_lines(honest.read_bytes()) if ln in redact.public_lines())
     # The token straddles the cut at 300 characters: it is replaced before the text is cut.
     text = "x" * 290 + " tok-9d2e7c41aa " + str(tmp_path / "ada.ipynb") + "\n" + ada_line
     out = clean(text, "bob")

@@ -37,7 +37,6 @@ SOURCES = ROOT / "exercises" / "source"
 STUDENT = ROOT / "exercises"
 SUBMISSIONS = Path(__file__).resolve().parent / "submissions"
 
-registry._load()
 
 
 def _source_namespace(exercise: str) -> dict:
@@ -412,13 +411,13 @@ def test_sandbox_files_round_trip(tmp_path):
 def test_finished_kernels_are_forgotten(tmp_path):
     # kill_all (Ctrl-C on a batch) SIGKILLs every group in _ACTIVE; a finished kernel's
     # group id is free for reuse by an unrelated process, so it must not stay listed.
-    from camcourse.grading import sandbox
+    from camcourse.grading import kernel_limits
 
     shutil.copy(SUBMISSIONS / "wrong.ipynb", tmp_path / "wrong.ipynb")
     res = grade_submissions([tmp_path / "wrong.ipynb"], tmp_path / "g.csv", jobs=1, timeout=5,
                             progress=False)
     assert res["wrong"].status == "graded" and res["wrong"].questions
-    assert sandbox._ACTIVE == set()
+    assert kernel_limits._ACTIVE == set()
 
 
 @pytest.fixture(scope="module")

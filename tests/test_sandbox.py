@@ -36,7 +36,7 @@ import numpy as np
 import pytest
 
 import camcourse
-from camcourse.grading import registry, sandbox
+from camcourse.grading import confine, kernel_limits, sandbox, sandbox_mode
 from camcourse.grading.registry import Case, normalize_output, questions_for
 from camcourse.grading.sandbox import (KernelLimits, SandboxUnavailable, read_outputs, run_submission,
                                        select_mode, slot_user)
@@ -57,7 +57,6 @@ CANARY = "grader-env-canary-" + TOKEN
 # test files use, so that counting a user's processes sees only this file's kernels.
 BASE_USER = "64999:64999"
 
-registry._load()
 QUESTIONS = questions_for("02-rotations")
 POINTS = {q.id: q.points for q in QUESTIONS}
 
@@ -534,8 +533,8 @@ def test_statuses_are_bounded(tmp_path):
 
 def test_command_mounts_no_library_and_drops_privileges(mode, tmp_path):
     """The kernel's command line: camcourse's files masked, -I -S, the launcher's uid drop, no env passed."""
-    env = sandbox._environment(tmp_path)
-    cmd = sandbox._command(mode, tmp_path, KernelLimits(), "65533:65533", env)
+    env = confine.kernel_environment(tmp_path)
+    cmd = confine.kernel_command(mode, tmp_path, KernelLimits(), "65533:65533", env)
     joined = " ".join(cmd)
     assert str(LIBRARY) not in [cmd[i + 1] for i, a in enumerate(cmd) if a in ("--ro-bind", "--bind")]
     assert "--clearenv" in cmd and "--unshare-net" in cmd and "--unshare-pid" in cmd
@@ -551,8 +550,8 @@ def test_kernel_process_identity_limits_and_view(mode, tmp_path):
     work.mkdir()
     (work / "conn.json").write_text("{}")
     limits = KernelLimits(memory=3 * 2**30, fsize=5 * 2**20, budget=40)
-    env = sandbox._environment(work)
-    cmd = sandbox._command(mode, work, limits, "64990:64990", env)
+    env = confine.kernel_environment(work)
+    cmd = confine.kernel_command(mode, work, limits, "64990:64990", env)
     cmd = [str(work / "conn.json") if a == "{connection_file}" else a for a in cmd]
     report = (
         "import json, os, resource, socket, sys\n"
@@ -578,7 +577,7 @@ def test_kernel_process_identity_limits_and_view(mode, tmp_path):
     facts = json.loads(proc.stdout)
     if os.geteuid() == 0:
         assert facts["uid"] == 64990 and facts["groups"] == [] and int(facts["cap"], 16) == 0
-        assert facts["nproc"] == sandbox.MAX_PROCESSES
+        assert facts["nproc"] == kernel_limits.MAX_PROCESSES
     assert facts["as"] == 3 * 2**30 and facts["fsize"] == 5 * 2**20 and facts["cpu"] == 45
     assert facts["pids"] == [1, 2] or len(facts["pids"]) <= 3          # bwrap's init and this process
     assert sorted(set(facts["env"]) - {"PWD"}) == sorted(env)           # bwrap adds PWD, nothing else
@@ -590,11 +589,12 @@ def test_kernel_process_identity_limits_and_view(mode, tmp_path):
 
 def test_userns_mode_runs_an_honest_notebook(mode, tmp_path, monkeypatch):
     """The non-root grader's mode: the same sandbox inside a user namespace (simulated here as root)."""
-    monkeypatch.setattr(sandbox, "_is_root", lambda: False)
-    monkeypatch.setattr(sandbox, "_PROBES", {})
+    for module in (sandbox, sandbox_mode, confine):
+        monkeypatch.setattr(module, "is_root", lambda: False)
+    monkeypatch.setattr(sandbox_mode, "_PROBES", {})
     userns = select_mode(allow_unsafe=False)
     assert userns.name == "bwrap-userns" and userns.sandboxed
-    cmd = sandbox._command(userns, tmp_path, KernelLimits(), "64990:64990", {})
+    cmd = confine.kernel_command(userns, tmp_path, KernelLimits(), "64990:64990", {})
     assert "--unshare-user" in cmd and "--disable-userns" in cmd and "--user" not in cmd
     os.chmod(tmp_path, 0o711)
     cases = {q.id: q.cases(hidden=True, seed=3) for q in QUESTIONS}
@@ -644,13 +644,13 @@ def test_fork_bomb_and_tmp_filling_are_bounded(mode, tmp_path, monkeypatch):
     """Processes stop at the uid's limit, the private /tmp at its size; all of it dies with the kernel."""
     if os.geteuid() != 0:
         pytest.skip("the process limit is set when the launcher drops root to the job's uid")
-    monkeypatch.setattr(sandbox, "TMPFS_BYTES", 8 * 2**20)
+    monkeypatch.setattr(confine, "TMPFS_BYTES", 8 * 2**20)
     os.chmod(tmp_path, 0o711)
     work = tmp_path / "k"
     work.mkdir()
     (work / "conn.json").write_text("{}")
-    env = sandbox._environment(work)
-    cmd = sandbox._command(mode, work, KernelLimits(), "64989:64989", env)
+    env = confine.kernel_environment(work)
+    cmd = confine.kernel_command(mode, work, KernelLimits(), "64989:64989", env)
     cmd = [str(work / "conn.json") if a == "{connection_file}" else a for a in cmd]
     bomb = (
         "import os, time\n"
@@ -677,7 +677,7 @@ def test_fork_bomb_and_tmp_filling_are_bounded(mode, tmp_path, monkeypatch):
                           capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr[-500:]
     children, written = map(int, proc.stdout.split())
-    assert 0 < children < sandbox.MAX_PROCESSES
+    assert 0 < children < kernel_limits.MAX_PROCESSES
     assert written <= 8                      # /tmp full at 8 MB (of 64 MB tried)
     deadline = time.monotonic() + 5
     while _uid_processes(64989) and time.monotonic() < deadline:
@@ -688,8 +688,8 @@ def test_fork_bomb_and_tmp_filling_are_bounded(mode, tmp_path, monkeypatch):
 def test_private_tmp_is_mounted_before_the_environment(monkeypatch, tmp_path):
     """A checkout under /tmp (CI clones there) keeps its interpreter visible inside the sandbox."""
     venv = "/tmp/some-checkout/.venv"
-    monkeypatch.setattr(sandbox, "_read_only_trees", lambda: ["/usr", venv])
-    args = sandbox._bwrap_prefix("bwrap", tmp_path, as_root=True)
+    monkeypatch.setattr(confine, "_read_only_trees", lambda: ["/usr", venv])
+    args = confine.bwrap_prefix("bwrap", tmp_path, as_root=True)
     tmpfs_at = [i for i, a in enumerate(args) if a == "--tmpfs" and args[i + 1] == "/tmp"]
     binds_at = [i for i, a in enumerate(args) if a == "--ro-bind" and args[i + 1] == venv]
     assert len(tmpfs_at) == 1 and len(binds_at) == 1

@@ -3,7 +3,8 @@
 - :func:`check` (``checks``): public checks with specific explanations, run in
   the student's notebook.
 - ``registry`` and ``questions``: every graded question with its reference,
-  input generator, comparator and forbidden modules.
+  input generator, comparator and forbidden modules (the ``questions`` modules
+  register themselves when this package is imported).
 - ``release``: instructor sources (``### BEGIN/END SOLUTION``) to student notebooks.
 - ``batch``: ``camcourse grade``, every submission in a fresh, limited kernel;
   hidden inputs from the grader, outputs compared outside the student's reach.
@@ -21,6 +22,9 @@ of ``questions`` list every question):
 - 05 sensor and colour: App. A (gamma correction, pixel noise, demosaicing).
 """
 
+# The question modules register themselves when imported; importing them here, once,
+# means the registry itself never imports them (it stays a leaf, free of cycles).
+from . import questions  # noqa: F401
 from .checks import CheckResult, check, run_checks
 
 __all__ = ["check", "run_checks", "CheckResult"]

@@ -38,6 +38,9 @@ import math
 import re
 from pathlib import Path
 
+from ._files import atomic_write, csv_safe, safe_name
+from .state import _write_private
+
 __all__ = ["read_roster", "late_days", "penalty_fraction", "read_review_points", "review_markdown",
            "render_gradebook", "gradebook_rows", "canvas_csv", "long_csv"]
 
@@ -45,12 +48,6 @@ _ID_COLUMNS = ("student", "username", "login", "sis_login_id", "SIS Login ID", "
 _ALIASES = {"name": ("name", "Student", "full_name"), "email": ("email", "Email"),
             "section": ("section", "Section"), "canvas_id": ("canvas_id", "ID"),
             "sis_user_id": ("sis_user_id", "SIS User ID"), "sis_login_id": ("sis_login_id", "SIS Login ID")}
-
-
-def _safe(value) -> str:
-    from .batch import csv_safe
-
-    return csv_safe(value)
 
 
 def _num(x) -> str:
@@ -180,8 +177,6 @@ def review_markdown(exercise: str, answer_id: str, max_points: float, answers: d
 
 def _review(records, review_dir: Path, say) -> dict:
     """Write the review files, keeping the TA's points; returns {(student, exercise): (points, max)}."""
-    from .batch import _atomic_write, _safe_name
-
     by_answer: dict = {}
     for r in records:
         for w in r.get("written") or []:
@@ -191,11 +186,11 @@ def _review(records, review_dir: Path, say) -> dict:
             entry["max"] = max(entry["max"], float(w.get("points") or 0))
     merged: dict = {}
     for (exercise, wid), entry in sorted(by_answer.items()):
-        path = review_dir / _safe_name(exercise) / f"{_safe_name(wid)}.md"
+        path = review_dir / safe_name(exercise) / f"{safe_name(wid)}.md"
         points, problems = read_review_points(path)
         for p in problems:
             say(f"review: {p} (ignored)")
-        _atomic_write(path, review_markdown(exercise, wid, entry["max"], entry["answers"], points))
+        atomic_write(path, review_markdown(exercise, wid, entry["max"], entry["answers"], points))
         for student in entry["answers"]:
             got, mx = merged.get((student, exercise), (0.0, 0.0))
             merged[(student, exercise)] = (got + points.get(student, 0.0), mx + entry["max"])
@@ -208,7 +203,8 @@ def _review(records, review_dir: Path, say) -> dict:
 # Gradebook and exports
 # ---------------------------------------------------------------------------
 
-def _load_policy(state, deadlines) -> dict:
+def load_policy(state, deadlines) -> dict:
+    """The deadlines in force: those signed into the state, updated by ``deadlines`` (checked, then saved)."""
     policy = {}
     if state is not None:
         path = state.root / "policy.json"
@@ -227,8 +223,6 @@ def _load_policy(state, deadlines) -> dict:
                                  f"2026-12-20T23:59 (optionally with a zone, +01:00), got {when!r}") from None
         policy.update(deadlines)
         if state is not None:
-            from .state import _write_private
-
             rec = {"deadlines": policy}
             rec["hmac"] = state.sign(rec)
             _write_private(state.root / "policy.json", json.dumps(rec).encode())
@@ -289,10 +283,10 @@ def _gradebook_csv(exercises, rows) -> str:
     w.writerow(["student", "name", "email", "section"] + exercises +
                ["total", "max_points", "missing", "late", "needs_review"])
     for r in rows:
-        w.writerow([_safe(r["student"]), _safe(r["name"]), _safe(r["email"]), _safe(r["section"])]
+        w.writerow([csv_safe(r["student"]), csv_safe(r["name"]), csv_safe(r["email"]), csv_safe(r["section"])]
                    + [_num(r["scores"][ex]) for ex in exercises]
-                   + [_num(r["total"]), _num(r["max_points"]), _safe("; ".join(r["missing"])),
-                      _safe("; ".join(r["late"])), _safe("; ".join(r["review"]))])
+                   + [_num(r["total"]), _num(r["max_points"]), csv_safe("; ".join(r["missing"])),
+                      csv_safe("; ".join(r["late"])), csv_safe("; ".join(r["review"]))])
     return buf.getvalue()
 
 
@@ -312,8 +306,8 @@ def long_csv(exercises, rows, max_points) -> str:
         for r in rows:
             last, _, first = r["name"].partition(",")
             d = r.get("detail", {}).get(ex, {"raw": 0.0, "penalty": 0.0, "submitted": "", "deadline": ""})
-            w.writerow([_safe(ex), _safe(d["deadline"]), _safe(d["submitted"]), _safe(r["student"]),
-                        _safe(last.strip()), _safe(first.strip()), _safe(r["email"]), _num(d["raw"]),
+            w.writerow([csv_safe(ex), csv_safe(d["deadline"]), csv_safe(d["submitted"]), csv_safe(r["student"]),
+                        csv_safe(last.strip()), csv_safe(first.strip()), csv_safe(r["email"]), _num(d["raw"]),
                         _num(d["penalty"]), _num(r["scores"][ex]), _num(max_points.get(ex, 0))])
     return buf.getvalue()
 
@@ -332,9 +326,9 @@ def canvas_csv(exercises, rows, max_points, roster=None) -> str:
         if not r["on_roster"]:
             continue        # Canvas cannot match an id it does not know
         info = (roster or {}).get(r["student"], {})
-        w.writerow([_safe(r["name"] or r["student"]), _safe(info.get("canvas_id", "")),
-                    _safe(info.get("sis_user_id", "")), _safe(info.get("sis_login_id") or r["student"]),
-                    _safe(r["section"])] + [_num(r["scores"][ex]) for ex in exercises])
+        w.writerow([csv_safe(r["name"] or r["student"]), csv_safe(info.get("canvas_id", "")),
+                    csv_safe(info.get("sis_user_id", "")), csv_safe(info.get("sis_login_id") or r["student"]),
+                    csv_safe(r["section"])] + [_num(r["scores"][ex]) for ex in exercises])
     return buf.getvalue()
 
 
@@ -346,22 +340,20 @@ def render_gradebook(records, *, outdir, roster=None, deadlines=None, late_penal
     Returns a summary dict: ``missing`` ({exercise: [students]}), ``not_on_roster``,
     ``gradebook`` and ``canvas`` paths.
     """
-    from .batch import _atomic_write
-
     outdir = Path(outdir)
     roster_map = read_roster(roster) if roster else None
-    policy = _load_policy(state, deadlines)
+    policy = load_policy(state, deadlines)
     written = {}
     if any(r.get("written") for r in records):
         written = _review(records, Path(review_dir) if review_dir else outdir / "review", say)
     exercises, rows, max_points = gradebook_rows(records, roster_map, policy, late_penalty, written)
     gb_path = Path(gradebook) if gradebook else outdir / "gradebook.csv"
-    _atomic_write(gb_path, _gradebook_csv(exercises, rows))
+    atomic_write(gb_path, _gradebook_csv(exercises, rows))
     long_path = gb_path.with_name(gb_path.stem + "-long.csv")
-    _atomic_write(long_path, long_csv(exercises, rows, max_points))
+    atomic_write(long_path, long_csv(exercises, rows, max_points))
     summary = {"gradebook": gb_path, "long": long_path, "missing": {}, "not_on_roster": []}
     if canvas:
-        _atomic_write(Path(canvas), canvas_csv(exercises, rows, max_points, roster_map))
+        atomic_write(Path(canvas), canvas_csv(exercises, rows, max_points, roster_map))
         summary["canvas"] = Path(canvas)
     if roster_map is not None:
         for ex in exercises:

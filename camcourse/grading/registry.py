@@ -52,7 +52,7 @@ __all__ = [
     "compare_close",
     "compare_rotvec",
     "compare_homogeneous",
-    "library",
+    "library_reference",
     "DEFAULT_FORBIDDEN",
     "ROTATION_FORBIDDEN",
     "PUBLIC_SEED",
@@ -185,7 +185,6 @@ def register_written(question: WrittenQuestion) -> WrittenQuestion:
 
 def written_for(exercise_id: str) -> list:
     """The written-answer questions of one exercise, in notebook order."""
-    _load()
     return [w for w in WRITTEN.values() if w.exercise == exercise_id]
 
 
@@ -204,7 +203,6 @@ def points_by_lecture() -> dict:
     >>> n_auto >= 3 and points >= 6
     True
     """
-    _load()
     table: dict = {}
     for q in QUESTIONS.values():
         a, w, p = table.get(q.lecture, (0, 0, 0.0))
@@ -217,7 +215,6 @@ def points_by_lecture() -> dict:
 
 def get_question(question_id: str) -> Question:
     """Look up a question, with the list of valid ids in the error."""
-    _load()
     try:
         return QUESTIONS[question_id]
     except KeyError:
@@ -228,18 +225,11 @@ def get_question(question_id: str) -> Question:
 
 def questions_for(exercise_id: str) -> list:
     """The questions of one exercise, in notebook order."""
-    _load()
     return [QUESTIONS[q] for q in EXERCISES[exercise_id].questions]
 
 
-def _load() -> None:
-    # The question modules register themselves on import; importing lazily keeps
-    # ``import camcourse.grading`` cheap and free of import cycles.
-    from . import questions  # noqa: F401
-
-
-def library(module: str, name: str) -> Callable:
-    """A reference that resolves ``camcourse.<module>.<name>`` when first called.
+def library_reference(module: str, name: str) -> Callable:
+    """A lazy reference to ``camcourse.<module>.<name>``: the function is looked up when first called.
 
     Resolving late means the registry imports even if one library module is
     broken, and only the questions that use it fail.

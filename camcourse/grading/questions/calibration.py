@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..registry import (Case, Question, WrittenQuestion, _rodrigues, choice_question, close_message,
-                        compare_close, compare_homogeneous, library, register, register_exercise,
+                        compare_close, compare_homogeneous, library_reference, register, register_exercise,
                         register_written)
 
 EXERCISE = "04-calibration"
@@ -346,7 +346,7 @@ def _compare_canonical_rotvec(expected, got, case):
 register(Question(
     id="canonical_rotvec", exercise=EXERCISE, points=2, function="canonical_rotvec",
     signature="canonical_rotvec(r) -> r in the half-open ball, r (3,)",
-    reference=library("rotation", "canonical_rotvec"), generate=_canonical_rotvec_cases,
+    reference=library_reference("rotation", "canonical_rotvec"), generate=_canonical_rotvec_cases,
     compare=_compare_canonical_rotvec, lecture="04",
     hint="an angle theta about u is the angle 2 pi - theta about -u; on |r| = pi pick the half sphere",
 ))

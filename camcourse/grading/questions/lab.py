@@ -45,7 +45,7 @@ def zhang_reference(Hs):
 def _zhang_cases(rng, hidden):
     cases = []
     for i, v in enumerate([2, 3, 5] + ([2, 4, 8, 12] if hidden else [])):
-        Hs, Ks = [], []
+        Hs = []
         K = None
         for _ in range(v):
             H, K_v = plane_homography(rng, tilt=1.0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..registry import (Case, Question, WrittenQuestion, choice_question, close_message, compare_close,
-                        library, register, register_exercise, register_written)
+                        library_reference, register, register_exercise, register_written)
 
 EXERCISE = "01-optics"
 register_exercise(EXERCISE, "Optics: apertures, exposure and focus")
@@ -30,7 +30,7 @@ def _f_number_cases(rng, hidden):
 register(Question(
     id="f_number", exercise=EXERCISE, points=1, function="f_number",
     signature="f_number(focal_length, aperture_diameter) -> n",
-    reference=library("optics", "f_number"), generate=_f_number_cases,
+    reference=library_reference("optics", "f_number"), generate=_f_number_cases,
     compare=compare_close(rtol=1e-9, atol=0.0, names=("n",)),
     lecture="01", hint="n = f / a: focal length over aperture DIAMETER",
 ))
@@ -49,7 +49,7 @@ def _exposure_cases(rng, hidden):
 register(Question(
     id="exposure_ratio", exercise=EXERCISE, points=1, function="exposure_ratio",
     signature="exposure_ratio(n_from, n_to) -> ratio",
-    reference=library("optics", "exposure_ratio"), generate=_exposure_cases,
+    reference=library_reference("optics", "exposure_ratio"), generate=_exposure_cases,
     compare=compare_close(rtol=1e-9, atol=0.0, names=("ratio",)),
     hint="light gathered is proportional to the aperture AREA", lecture="01",
 ))
@@ -75,7 +75,7 @@ def _coc_cases(rng, hidden):
 register(Question(
     id="circle_of_confusion", exercise=EXERCISE, points=2, function="circle_of_confusion",
     signature="circle_of_confusion(focal_length, f_number, focus_distance, object_distance) -> c",
-    reference=library("optics", "circle_of_confusion"), generate=_coc_cases,
+    reference=library_reference("optics", "circle_of_confusion"), generate=_coc_cases,
     compare=compare_close(rtol=1e-7, atol=1e-12, names=("c",)), lecture="01",
 ))
 
@@ -101,7 +101,7 @@ def _dof_cases(rng, hidden):
 register(Question(
     id="depth_of_field", exercise=EXERCISE, points=2, function="depth_of_field",
     signature="depth_of_field(focal_length, f_number, focus_distance, coc) -> (near, far)",
-    reference=library("optics", "depth_of_field"), generate=_dof_cases,
+    reference=library_reference("optics", "depth_of_field"), generate=_dof_cases,
     compare=compare_close(rtol=1e-7, atol=1e-9, names=("near", "far")),
     n_outputs=2, output_names=("near", "far"), lecture="01",
 ))
@@ -131,7 +131,7 @@ def _compare_hyperfocal(expected, got, case):
 register(Question(
     id="hyperfocal", exercise=EXERCISE, points=1, function="hyperfocal_distance",
     signature="hyperfocal_distance(focal_length, f_number, coc) -> H",
-    reference=library("optics", "hyperfocal_distance"), generate=_hyperfocal_cases,
+    reference=library_reference("optics", "hyperfocal_distance"), generate=_hyperfocal_cases,
     compare=_compare_hyperfocal, lecture="01",
     hint="H = f^2 / (n c) + f: do not drop the + f",
 ))
@@ -160,7 +160,7 @@ def _compare_airy(expected, got, case):
 register(Question(
     id="airy_diameter", exercise=EXERCISE, points=1, function="airy_diameter",
     signature="airy_diameter(f_number, wavelength) -> diameter, wavelength and diameter in mm",
-    reference=library("optics", "airy_diameter"), generate=_airy_cases, compare=_compare_airy, lecture="01",
+    reference=library_reference("optics", "airy_diameter"), generate=_airy_cases, compare=_compare_airy, lecture="01",
 ))
 
 register(choice_question(

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (Case, Question, _rodrigues, choice_question, close_message, compare_close, library,
-                        register, register_exercise, set_order)
+from ..registry import (Case, Question, _rodrigues, choice_question, close_message, compare_close,
+                        library_reference, register, register_exercise, set_order)
 
 EXERCISE = "03-projection"
 register_exercise(EXERCISE, "Projection and radial distortion")
@@ -83,7 +83,7 @@ def _distort_cases(rng, hidden):
 register(Question(
     id="distort", exercise=EXERCISE, points=2, function="distort",
     signature="distort(x, k) -> y, x and y (N, 2) canonical, k = (k1, k2)",
-    reference=library("distortion", "distort"), generate=_distort_cases,
+    reference=library_reference("distortion", "distort"), generate=_distort_cases,
     compare=compare_close(rtol=1e-10, atol=1e-12, names=("y",)), lecture="02",
 ))
 
@@ -112,7 +112,7 @@ def _undistort_cases(rng, hidden):
 register(Question(
     id="undistort", exercise=EXERCISE, points=2, function="undistort_newton",
     signature="undistort_newton(y, k) -> x, y and x (N, 2) canonical, k = (k1, k2)",
-    reference=library("distortion", "undistort"), generate=_undistort_cases,
+    reference=library_reference("distortion", "undistort"), generate=_undistort_cases,
     compare=compare_close(rtol=1e-8, atol=1e-10, names=("x",)),
     hint="iterate on the radius r: solve r (1 + k1 r^2 + k2 r^4) = |y|, then scale y", lecture="07",
 ))

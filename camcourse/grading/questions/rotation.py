@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..registry import (ROTATION_FORBIDDEN, Case, Question, _rodrigues, compare_close,
-                        compare_rotvec, library, register, register_exercise)
+                        compare_rotvec, library_reference, register, register_exercise)
 
 EXERCISE = "02-rotations"
 register_exercise(EXERCISE, "Rotations: skew matrices and Rodrigues' formula")
@@ -41,7 +41,7 @@ def _skew_cases(rng, hidden):
 register(Question(
     id="skew", exercise=EXERCISE, points=1, function="skew",
     signature="skew(v) -> (3, 3) array with skew(v) @ w == cross(v, w)",
-    reference=library("rotation", "skew"), generate=_skew_cases,
+    reference=library_reference("rotation", "skew"), generate=_skew_cases,
     compare=compare_close(rtol=1e-12, atol=1e-12, names=("skew(v)",)),
     forbidden=ROTATION_FORBIDDEN, lecture="04",
 ))
@@ -66,7 +66,7 @@ def _rodrigues_cases(rng, hidden):
 register(Question(
     id="rodrigues", exercise=EXERCISE, points=2, function="rodrigues",
     signature="rodrigues(r) -> R, r (3,) rotation vector in radians, R (3, 3)",
-    reference=library("rotation", "rotvec_to_matrix"), generate=_rodrigues_cases,
+    reference=library_reference("rotation", "rotvec_to_matrix"), generate=_rodrigues_cases,
     compare=compare_close(rtol=1e-9, atol=1e-9, names=("R",)),
     forbidden=ROTATION_FORBIDDEN, lecture="04",
 ))
@@ -93,7 +93,7 @@ def _inverse_cases(rng, hidden):
 register(Question(
     id="rotvec_from_matrix", exercise=EXERCISE, points=3, function="rotvec_from_matrix",
     signature="rotvec_from_matrix(R) -> r, R (3, 3) rotation matrix, r (3,) with |r| <= pi",
-    reference=library("rotation", "matrix_to_rotvec"), generate=_inverse_cases,
+    reference=library_reference("rotation", "matrix_to_rotvec"), generate=_inverse_cases,
     compare=compare_rotvec(atol=1e-6),
     forbidden=ROTATION_FORBIDDEN, lecture="04",
 ))

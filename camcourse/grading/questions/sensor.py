@@ -34,8 +34,8 @@ import threading
 
 import numpy as np
 
-from ..registry import (Case, Question, WrittenQuestion, choice_question, close_message, compare_close, library,
-                        register, register_exercise, set_order, register_written)
+from ..registry import (Case, Question, WrittenQuestion, choice_question, close_message, compare_close,
+                        library_reference, register, register_exercise, register_written, set_order)
 
 EXERCISE = "05-sensor-colour"
 register_exercise(EXERCISE, "Sensor and colour: gamma, noise, demosaicing")
@@ -380,7 +380,7 @@ def _demosaic_cases(rng, hidden):
 register(Question(
     id="demosaic", exercise=EXERCISE, points=3, function="demosaic_bilinear",
     signature="demosaic_bilinear(raw, pattern) -> rgb, raw (H, W), rgb (H, W, 3)",
-    reference=library("color", "demosaic_bilinear"), generate=_demosaic_cases, compare=_compare_demosaic,
+    reference=library_reference("color", "demosaic_bilinear"), generate=_demosaic_cases, compare=_compare_demosaic,
     forbidden=("camcourse", "cv2", "colour_demosaicing"), lecture="11",
 ))
 
@@ -417,7 +417,7 @@ def _compare_mosaic(expected, got, case):
 register(Question(
     id="bayer_mosaic", exercise=EXERCISE, points=1, function="bayer_mosaic",
     signature="bayer_mosaic(rgb, pattern) -> raw, rgb (H, W, 3), raw (H, W)",
-    reference=library("color", "bayer_mosaic"), generate=_mosaic_cases, compare=_compare_mosaic, lecture="11",
+    reference=library_reference("color", "bayer_mosaic"), generate=_mosaic_cases, compare=_compare_mosaic, lecture="11",
 ))
 
 register(choice_question("mc_demosaic_gamma", EXERCISE, 1, answer=1, n_choices=4, lecture="11",
