@@ -20,6 +20,7 @@ from matplotlib.testing.compare import compare_images
 from scipy.spatial.transform import Rotation
 
 from camcourse import figures
+from camcourse.figures._rotations import _equal_foreshortening_view
 from camcourse.rotation import canonical_rotvec
 
 REPO = Path(__file__).resolve().parents[1]
@@ -151,7 +152,7 @@ def test_figure_13_draws_b_and_c_equally_long():
     # b and c have equal norms (c = u x p); in the chosen orthographic view their projections
     # onto the screen plane must be equally long as well (issue 12).
     v = figures.rodrigues_vectors((0.31, 0.18, 0.99), (1.2, -0.6, 1.0))
-    elev, azim = np.radians(figures._equal_foreshortening_view(v["u"], v["b"], v["c"]))
+    elev, azim = np.radians(_equal_foreshortening_view(v["u"], v["b"], v["c"]))
     d = np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)])
     shown = [np.linalg.norm(w - (w @ d) * d) for w in (v["b"], v["c"])]
     assert np.linalg.norm(v["b"]) == pytest.approx(np.linalg.norm(v["c"]), rel=1e-12)
