@@ -6,10 +6,13 @@ Three groups of tests:
    ``design.md`` exists with the call signature written there (parameter names,
    order and the stated defaults, via :func:`inspect.signature`); the result
    types have the stated fields; ``Camera`` is immutable.
-2. **Documentation.** Every module has ``__all__`` and a docstring that names
-   the part of the notes it covers; every public function and class of the
-   library modules has a numpydoc docstring with Parameters, Returns and
-   Examples, and points to a section, equation, figure, appendix or reference.
+2. **Imports and documentation.** Every module of the package, found by walking
+   it, imports (a new module that does not import fails here). Every module has
+   a docstring; the public ones have ``__all__`` and name the part of the notes
+   they cover. numpydoc's own validator (``numpydoc.validate``) checks every
+   public function and class with the codes chosen below; those of the library
+   modules must also have Parameters, Returns and Examples and point to a
+   section, equation, figure, appendix or reference of the notes.
 3. **Bad input at the public boundary.** A table of (callable, arguments,
    argument name): each case must raise ``ValueError`` (or a subclass) whose
    message names the argument; never a numpy traceback (TypeError,
@@ -24,19 +27,24 @@ fixing them turns the marker into a failure to be removed.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import functools
 import importlib
 import inspect
+import pkgutil
 import re
 
 import numpy as np
 import pytest
+from numpydoc.validate import validate as numpydoc_validate
 
 import camcourse
-from camcourse import calibration, camera, color, distortion, optics, rotation, sensor
+from camcourse import (calibration, camera, color, distortion, features, imaging, optics, rotation,
+                       sensor, targets)
 from camcourse.calibration import CalibrationResult, MultiViewResult
 from camcourse.camera import Camera
 from camcourse.sensor import Sensor
+from camcourse.targets import Target
 
 NAN, INF = float("nan"), float("inf")
 
@@ -230,14 +238,45 @@ def test_contract_cli_subcommands():
 
 NOTES_REF = re.compile(r"§|eq\.|App\.|Appendix|Table|Figure|References")
 
+# Every module of the package, found by walking it: a module added tomorrow is covered too.
+# __main__ is left out because importing it runs the command line (`python -m camcourse`).
+ALL_MODULES = sorted(["camcourse"] + [m.name for m in pkgutil.walk_packages(camcourse.__path__, "camcourse.")
+                                      if m.name != "camcourse.__main__"])
+PUBLIC_MODULES = [m for m in ALL_MODULES if not any(part.startswith("_") for part in m.split("."))]
 
-def _section(doc, title):
-    return re.search(rf"^{title}\n-{{3,}}$", doc, re.M) is not None
+
+def test_the_walk_finds_the_package():
+    # The walk itself could silently find nothing (a namespace mix-up): it must see the
+    # modules the rest of this file names.
+    assert {f"camcourse.{m}" for m in LIBRARY_MODULES + OTHER_MODULES} <= set(ALL_MODULES)
+    assert "camcourse._validate" in ALL_MODULES
 
 
-# Known documentation gaps: "module:<name>" or "<module>.<name>" -> reason, each a strict
-# xfail. Empty: every gap the audit found has been fixed; add an entry only with a reason.
+@pytest.mark.parametrize("name", ALL_MODULES)
+def test_every_module_imports_and_has_a_docstring(name):
+    # A plain import, no try/except: a module that fails to import is a failure with its traceback.
+    m = importlib.import_module(name)
+    assert (m.__doc__ or "").strip(), f"{name} has no module docstring"
+
+
+# Known documentation gaps: "module:<name>" or "<import path>" (fnmatch patterns) -> reason,
+# each a strict xfail, so that fixing a gap turns its entry into a failure to be removed.
 DOC_GAPS: dict[str, str] = {}
+# numpydoc codes waived for some objects: "<import path>:<code>" (fnmatch) -> reason and owner.
+# The test checks that each waived code still fails there: a fixed gap must drop its entry.
+NUMPYDOC_WAIVED: dict[str, str] = {
+    # The explorers' class docstrings describe what is shown and `values` in prose under
+    # Parameters, which numpydoc reads as parameter lines, and `**params` is undocumented.
+    # Owner: sliders (widgets/ becomes a package this session).
+    "camcourse.widgets*.?*Explorer:PR01": "explorer **params not documented",
+    "camcourse.widgets*.?*Explorer:PR02": "explorer prose parsed as parameters",
+    "camcourse.widgets*.?*Explorer:PR10": "explorer prose parsed as parameters",
+    # See Also descriptions start with a lower-case word. Owner: valid.
+    "camcourse.figures*.save_all:SA03": "See Also description in lower case",
+    "camcourse.sensor.gamma_correct:SA03": "See Also description in lower case",
+    # A parameter description starts with a lower-case word. Owner: calib.
+    "camcourse.calibio.photos_from_upload:PR08": "parameter description in lower case",
+}
 
 
 def _mark(key):
@@ -258,41 +297,114 @@ def test_module_has_all_and_notes_docstring(name):
     assert NOTES_REF.search(doc), f"camcourse.{name}'s docstring names no part of the notes"
 
 
+@pytest.mark.parametrize("name", PUBLIC_MODULES)
+def test_public_module_all_lists_what_exists(name):
+    m = importlib.import_module(name)
+    for public in getattr(m, "__all__", ()):
+        assert hasattr(m, public), f"{name}.__all__ lists missing {public}"
+
+
 def _public_objects(modules):
-    out = []
+    """(import path where defined, object, module it was found in) for the public functions
+    and classes of ``modules``' ``__all__``; a re-export is listed once, where it is defined."""
+    out, seen = [], set()
     for name in modules:
-        m = mod(name)
+        m = importlib.import_module(name)
         for public in getattr(m, "__all__", []):
             obj = getattr(m, public)
             if not (inspect.isfunction(obj) or inspect.isclass(obj)):
                 continue      # constants such as color.PATTERNS
-            if inspect.isclass(obj) and issubclass(obj, BaseException):
-                continue      # exceptions: a one-line docstring is the numpydoc norm
-            if inspect.getmodule(obj) is not m and name != "grading":
-                continue      # re-exports are checked where they are defined
-            key = f"{name}.{public}"
-            out.append(pytest.param(key, obj, id=key, marks=_mark(key)))
+            path = f"{obj.__module__}.{obj.__qualname__}"
+            if not path.startswith("camcourse.") or path in seen:
+                continue      # re-exports of other projects' names; duplicates
+            seen.add(path)
+            out.append((path, obj, name))
     return out
 
 
-@pytest.mark.parametrize("key, obj", _public_objects(LIBRARY_MODULES + ["figures", "widgets", "grading"]))
-def test_public_docstring_is_numpydoc(key, obj):
+# numpydoc's check codes (numpydoc.validate.ERROR_MSGS) enforced on every public function
+# and class of every public module: the ones the code base passes, so any new docstring
+# keeps to them.
+ENFORCED = {
+    "GL01", "GL02", "GL03", "GL05", "GL06", "GL07", "GL08", "GL09", "GL10",   # layout, known sections
+    "SS01", "SS02", "SS03", "SS04", "SS06",    # a one-line summary, capitalised, ending in a period
+    "PR02", "PR03", "PR05", "PR06", "PR08", "PR09", "PR10",   # documented parameters exist, in order
+    "RT04", "RT05", "YD01",                    # return descriptions; generators document Yields
+    "SA02", "SA03", "SA04",                    # See Also entries described
+}
+# Enforced on the library modules (the mathematics, figures, widgets, grading's API), as
+# the hand-written check they replace did: every parameter documented, a Returns section
+# for functions, runnable Examples. (A class documenting its fields under Attributes, as
+# the result dataclasses do, satisfies PR01.)
+ENFORCED_LIBRARY = {"PR01", "RT01", "EX01"}
+# Not enforced, and why:
+#   ES01  extended summary: a one-line summary is enough for many helpers.
+#   SA01  See Also: useful where there are neighbours, noise elsewhere (210 objects lack one).
+#   SS05  infinitive verb: summaries such as "Radius of the image circle ..." name what a
+#         function returns, which the style guide allows (14 objects).
+#   PR04  parameter types: explorer sliders and keyword options describe their type in prose.
+#   PR07  parameter descriptions: a self-explaining `name : type` line is accepted.
+#   RT02  the style names returned arrays with their shapes (`xi : (N, 2) array`), which
+#         RT02 flags for a single return value (37 objects).
+#   RT03  return descriptions: a named, shaped return line often says it all.
+#   PR01/RT01/EX01 outside the library modules: course machinery (grading internals, the
+#         command line, the edition builder) is documented in prose; 71/43/58 objects.
+# Methods are not checked one by one: their classes' docstrings document them (numpydoc's
+# GL08 would flag 10 properties and helpers without a docstring of their own).
+
+LIBRARY_SCOPE = [f"camcourse.{m}" for m in LIBRARY_MODULES + ["figures", "widgets", "grading"]]
+LIBRARY_PATHS = {path for path, _, _ in _public_objects(LIBRARY_SCOPE)}
+DOC_OBJECTS = _public_objects(LIBRARY_SCOPE + PUBLIC_MODULES)
+
+
+def _is_exception(obj):
+    return inspect.isclass(obj) and issubclass(obj, BaseException)
+
+
+def _codes_for(path, obj):
+    codes = set(ENFORCED)
+    if path in LIBRARY_PATHS and not _is_exception(obj):   # exceptions: a one-line docstring is the norm
+        codes |= ENFORCED_LIBRARY
+    return codes
+
+
+@functools.lru_cache(maxsize=None)
+def _numpydoc_errors(path):
+    return dict(numpydoc_validate(path)["errors"])
+
+
+def _waived(path):
+    return {key.rpartition(":")[2] for key in NUMPYDOC_WAIVED
+            if fnmatch.fnmatchcase(path, key.rpartition(":")[0])}
+
+
+def test_doc_objects_cover_the_package():
+    paths = {path for path, _, _ in DOC_OBJECTS}
+    assert "camcourse.rotation.rotvec_to_matrix" in paths and len(LIBRARY_PATHS) > 100
+    assert all(path.startswith("camcourse.") for path in paths)
+    for key in NUMPYDOC_WAIVED:              # a waiver that matches nothing is stale
+        assert any(fnmatch.fnmatchcase(p, key.rpartition(":")[0]) for p in paths), key
+
+
+@pytest.mark.parametrize("path, obj", [pytest.param(p, o, id=p, marks=_mark(p)) for p, o, _ in DOC_OBJECTS])
+def test_public_docstring_numpydoc(path, obj):
+    errors = _numpydoc_errors(path)
+    codes = _codes_for(path, obj)
+    if "PR01" in codes and inspect.isclass(obj) and re.search(r"^Attributes\n-{3,}$", inspect.getdoc(obj) or "",
+                                                               re.M):
+        codes.discard("PR01")
+    waived = _waived(path)
+    found = {code: errors[code] for code in sorted(codes - waived) if code in errors}
+    assert not found, f"{path}: numpydoc " + "; ".join(f"{c}: {m}" for c, m in found.items())
+    fixed = sorted(code for code in waived & codes if code not in errors)
+    assert not fixed, f"{path} now passes {fixed}: remove the entry from NUMPYDOC_WAIVED"
+
+
+@pytest.mark.parametrize("path, obj", [pytest.param(p, o, id=p, marks=_mark(p))
+                                       for p, o, _ in DOC_OBJECTS if p in LIBRARY_PATHS and not _is_exception(o)])
+def test_library_docstring_names_the_notes(path, obj):
     doc = inspect.getdoc(obj) or ""
-    if inspect.isclass(obj) and doc == inspect.getdoc(object):
-        doc = ""
-    assert doc, f"{key} has no docstring"
-    missing = []
-    params = [p for p in inspect.signature(obj).parameters.values()
-              if p.name != "self" and p.kind is not p.VAR_KEYWORD]
-    if params and not (_section(doc, "Parameters") or (inspect.isclass(obj) and _section(doc, "Attributes"))):
-        missing.append("Parameters")
-    if inspect.isfunction(obj) and not _section(doc, "Returns"):
-        missing.append("Returns")
-    if not _section(doc, "Examples"):
-        missing.append("Examples")
-    if not NOTES_REF.search(doc):
-        missing.append("a notes section/equation/appendix/figure or References")
-    assert not missing, f"{key}'s docstring lacks: {', '.join(missing)}"
+    assert NOTES_REF.search(doc), f"{path}'s docstring names no notes section, equation, appendix, figure or References"
 
 
 # =====================================================================================
@@ -376,36 +488,28 @@ DEFAULTS = {
     color.psnr: dict(a=np.zeros((4, 4)), b=np.ones((4, 4)), data_range=1.0),
 }
 
-# The in-progress modules are imported lazily so that a broken import there is one
-# failure of their own, not a collection error of the whole audit.
-try:
-    from camcourse import features, imaging, targets
-    from camcourse.targets import Target
-
-    _BOARD = Target.checkerboard((4, 3), 1.0)
-    _VIEW = Camera(rotvec=[0.05, -0.05, 0.0], t=[2.5, 2.0, -9.0], pi=[80.0, 60.0], s=[150.0, 150.0])
-    _PHOTO = imaging.render_checkerboard(_VIEW, (4, 3), 1.0, (160, 120), supersample=2)
-    DEFAULTS.update({
-        targets.checkerboard: dict(inner_corners=(4, 3), square=1.0),
-        targets.two_plane_target: dict(inner_corners=(4, 3), square=1.0),
-        targets.circle_grid: dict(grid=(4, 3), spacing=1.0, radius=0.3),
-        imaging.render_target: dict(camera=_VIEW, target=_BOARD, image_size=(32, 24), supersample=2),
-        imaging.render_checkerboard: dict(camera=_VIEW, inner_corners=(4, 3), square=1.0,
-                                          image_size=(32, 24), supersample=2),
-        imaging.render_circle_grid: dict(camera=_VIEW, grid=(4, 3), spacing=1.0, radius=0.3,
-                                         image_size=(32, 24), supersample=2),
-        imaging.pixel_rays: dict(camera=_VIEW, image_size=(8, 6)),
-        imaging.visible_face: dict(camera=_VIEW, target=_BOARD, image_size=(8, 6)),
-        imaging.look_at: dict(t=[0, 0, -10.0], aim=[0, 0, 0.0]),
-        imaging.sensor_noise: dict(sensor=SENSOR, peak_flux=20000.0, exposure_time=0.5),
-        features.find_checkerboard_corners: dict(image=_PHOTO, inner_corners=(4, 3)),
-        features.ellipse_centre_bias: dict(
-            camera=Camera(rotvec=[0, 0, 0], t=[0, 0, -10], pi=[320, 240], s=[800, 800]),
-            centre=[1.0, 0.5, 0.0], normal=[0.3, 0.0, 1.0], radius=0.5),
-    })
-    _IN_PROGRESS_IMPORT_ERROR = None
-except Exception as exc:  # pragma: no cover - only while those modules are broken
-    _IN_PROGRESS_IMPORT_ERROR = exc
+# Targets, rendered photographs and the detector.
+_BOARD = Target.checkerboard((4, 3), 1.0)
+_VIEW = Camera(rotvec=[0.05, -0.05, 0.0], t=[2.5, 2.0, -9.0], pi=[80.0, 60.0], s=[150.0, 150.0])
+_PHOTO = imaging.render_checkerboard(_VIEW, (4, 3), 1.0, (160, 120), supersample=2)
+DEFAULTS.update({
+    targets.checkerboard: dict(inner_corners=(4, 3), square=1.0),
+    targets.two_plane_target: dict(inner_corners=(4, 3), square=1.0),
+    targets.circle_grid: dict(grid=(4, 3), spacing=1.0, radius=0.3),
+    imaging.render_target: dict(camera=_VIEW, target=_BOARD, image_size=(32, 24), supersample=2),
+    imaging.render_checkerboard: dict(camera=_VIEW, inner_corners=(4, 3), square=1.0,
+                                      image_size=(32, 24), supersample=2),
+    imaging.render_circle_grid: dict(camera=_VIEW, grid=(4, 3), spacing=1.0, radius=0.3,
+                                     image_size=(32, 24), supersample=2),
+    imaging.pixel_rays: dict(camera=_VIEW, image_size=(8, 6)),
+    imaging.visible_face: dict(camera=_VIEW, target=_BOARD, image_size=(8, 6)),
+    imaging.look_at: dict(t=[0, 0, -10.0], aim=[0, 0, 0.0]),
+    imaging.sensor_noise: dict(sensor=SENSOR, peak_flux=20000.0, exposure_time=0.5),
+    features.find_checkerboard_corners: dict(image=_PHOTO, inner_corners=(4, 3)),
+    features.ellipse_centre_bias: dict(
+        camera=Camera(rotvec=[0, 0, 0], t=[0, 0, -10], pi=[320, 240], s=[800, 800]),
+        centre=[1.0, 0.5, 0.0], normal=[0.3, 0.0, 1.0], radius=0.5),
+})
 
 
 def _fname(f):
@@ -416,10 +520,6 @@ def _fname(f):
 def test_valid_defaults_work(func):
     """The base arguments of the table are valid, so each bad case tests one argument."""
     func(**DEFAULTS[func])
-
-
-def test_in_progress_modules_import():
-    assert _IN_PROGRESS_IMPORT_ERROR is None, repr(_IN_PROGRESS_IMPORT_ERROR)
 
 
 # Generic bad values.
@@ -639,62 +739,61 @@ bad(color.psnr, "b", [("inf", np.full((4, 4), INF)), ("complex", np.ones((4, 4))
 bad(color.psnr, "data_range", POSITIVE_BAD)
 
 # --- targets, imaging, features ---------------------------------------------------------------
-if _IN_PROGRESS_IMPORT_ERROR is None:
-    GRID_BAD = [("zero", (0, 3)), ("float", (4.5, 3)), ("str", "ab"), ("none", None), ("one", (4,)),
-                ("negative", (-4, 3))]
-    for f in (targets.checkerboard, targets.two_plane_target):
-        bad(f, "inner_corners", GRID_BAD)
-        bad(f, "square", POSITIVE_BAD)
-    bad(targets.circle_grid, "grid", GRID_BAD)
-    bad(targets.circle_grid, "spacing", POSITIVE_BAD)
-    bad(targets.circle_grid, "radius", POSITIVE_BAD + [("touching", 0.5)])
+GRID_BAD = [("zero", (0, 3)), ("float", (4.5, 3)), ("str", "ab"), ("none", None), ("one", (4,)),
+            ("negative", (-4, 3))]
+for f in (targets.checkerboard, targets.two_plane_target):
+    bad(f, "inner_corners", GRID_BAD)
+    bad(f, "square", POSITIVE_BAD)
+bad(targets.circle_grid, "grid", GRID_BAD)
+bad(targets.circle_grid, "spacing", POSITIVE_BAD)
+bad(targets.circle_grid, "radius", POSITIVE_BAD + [("touching", 0.5)])
 
-    CAMERA_BAD = [("str", "camera"), ("none", None), ("vector", CAM.to_vector())]
-    SIZE_BAD = [("zero", (0, 24)), ("float", (32.0, 24)), ("str", "32x24"), ("none", None), ("one", (32,))]
-    for f in (imaging.render_target, imaging.render_checkerboard, imaging.render_circle_grid,
-              imaging.pixel_rays, imaging.visible_face):
-        bad(f, "camera", CAMERA_BAD)
-        bad(f, "image_size", SIZE_BAD)
-    for f in (imaging.render_target, imaging.visible_face):
-        bad(f, "target", [("points", targets.checkerboard((4, 3))), ("none", None)])
-    bad(imaging.render_target, "supersample", [("zero", 0), ("big", 17), ("float", 2.0), ("none", None)])
-    for arg in ("dark", "light", "background"):
-        bad(imaging.render_target, arg, [("nan", NAN), ("above-one", 1.5), ("str", "x")])
-    bad(imaging.render_target, "defocus", [("negative", -1.0), ("nan", NAN), ("str", "x")])
-    bad(imaging.render_target, "noise", [("not-callable", 5)])
-    bad_kwargs("str", imaging.render_target, "rng", rng="seed", noise=imaging.sensor_noise(SENSOR, 2e4, 0.5))
-    bad(imaging.render_checkerboard, "inner_corners", GRID_BAD[:3])
-    bad(imaging.render_checkerboard, "square", [("negative", -1.0), ("nan", NAN)])
-    bad(imaging.render_circle_grid, "radius", [("touching", 0.5), ("negative", -0.3)])
-    bad(imaging.look_at, "t", _arrays_bad((3,)))
-    bad(imaging.look_at, "aim", _arrays_bad((3,)) + [("at-t", [0, 0, -10.0])])
-    bad(imaging.look_at, "up", [("parallel", [0, 0, 1.0]), ("nan", [NAN, 0, 0])])
-    bad(imaging.sensor_noise, "sensor", [("str", "sensor"), ("none", None)])
-    bad(imaging.sensor_noise, "peak_flux", POSITIVE_BAD)
-    bad(imaging.sensor_noise, "exposure_time", POSITIVE_BAD)
+CAMERA_BAD = [("str", "camera"), ("none", None), ("vector", CAM.to_vector())]
+SIZE_BAD = [("zero", (0, 24)), ("float", (32.0, 24)), ("str", "32x24"), ("none", None), ("one", (32,))]
+for f in (imaging.render_target, imaging.render_checkerboard, imaging.render_circle_grid,
+          imaging.pixel_rays, imaging.visible_face):
+    bad(f, "camera", CAMERA_BAD)
+    bad(f, "image_size", SIZE_BAD)
+for f in (imaging.render_target, imaging.visible_face):
+    bad(f, "target", [("points", targets.checkerboard((4, 3))), ("none", None)])
+bad(imaging.render_target, "supersample", [("zero", 0), ("big", 17), ("float", 2.0), ("none", None)])
+for arg in ("dark", "light", "background"):
+    bad(imaging.render_target, arg, [("nan", NAN), ("above-one", 1.5), ("str", "x")])
+bad(imaging.render_target, "defocus", [("negative", -1.0), ("nan", NAN), ("str", "x")])
+bad(imaging.render_target, "noise", [("not-callable", 5)])
+bad_kwargs("str", imaging.render_target, "rng", rng="seed", noise=imaging.sensor_noise(SENSOR, 2e4, 0.5))
+bad(imaging.render_checkerboard, "inner_corners", GRID_BAD[:3])
+bad(imaging.render_checkerboard, "square", [("negative", -1.0), ("nan", NAN)])
+bad(imaging.render_circle_grid, "radius", [("touching", 0.5), ("negative", -0.3)])
+bad(imaging.look_at, "t", _arrays_bad((3,)))
+bad(imaging.look_at, "aim", _arrays_bad((3,)) + [("at-t", [0, 0, -10.0])])
+bad(imaging.look_at, "up", [("parallel", [0, 0, 1.0]), ("nan", [NAN, 0, 0])])
+bad(imaging.sensor_noise, "sensor", [("str", "sensor"), ("none", None)])
+bad(imaging.sensor_noise, "peak_flux", POSITIVE_BAD)
+bad(imaging.sensor_noise, "exposure_time", POSITIVE_BAD)
 
-    bad(features.find_checkerboard_corners, "image",
-        [("nan", np.full((40, 40), NAN)), ("1d", np.ones(40)), ("small", np.ones((5, 5))),
-         ("str", "abc"), ("none", None), ("complex", np.ones((40, 40)) * 1j), ("empty", np.ones((0, 40)))])
-    bad(features.find_checkerboard_corners, "inner_corners", [("one", (1, 3)), ("float", (4.0, 3)),
-                                                              ("str", "4x3"), ("none", None)])
-    bad(features.find_checkerboard_corners, "mask", [("shape", np.ones((4, 4), bool))])
-    bad(features.find_checkerboard_corners, "sigma", [("negative", -1.0), ("nan", NAN), ("str", "x")])
-    bad(features.ellipse_centre_bias, "camera", CAMERA_BAD)
-    bad(features.ellipse_centre_bias, "centre", _arrays_bad((3,)) + [("behind", [0.0, 0.0, -20.0])])
-    bad(features.ellipse_centre_bias, "normal", _arrays_bad((3,)) + [("zero", [0.0, 0.0, 0.0])])
-    bad_kwargs("broadcast", features.ellipse_centre_bias, "radius", centre=np.zeros((2, 3)),
-               radius=[0.1, 0.2, 0.3])
-    CASES.append(("ellipse_centre_bias-broadcast-names-all", features.ellipse_centre_bias,
-                  {**DEFAULTS[features.ellipse_centre_bias], "centre": np.zeros((2, 3)),
-                   "normal": np.tile([0.0, 0.0, 1.0], (4, 1)), "radius": [0.1, 0.2, 0.3]},
-                  ("centre", "normal", "radius")))
-    # Centre 0.5 in front of the camera, plane almost edge-on: the rim of radius 3 reaches
-    # X3 = 0.5 - 3 cos(atan(0.1)) < 0, so the radius is at fault, not the centre.
-    bad_kwargs("rim-behind", features.ellipse_centre_bias, "radius", centre=[0.0, 0.0, -9.5],
-               normal=[1.0, 0.0, 0.1], radius=3.0)
-    bad(features.ellipse_centre_bias, "radius", [("nan", NAN), ("inf", INF), ("negative", -0.5), ("zero", 0.0),
-                                                 ("str", "x"), ("none", None), ("complex", 1j)])
+bad(features.find_checkerboard_corners, "image",
+    [("nan", np.full((40, 40), NAN)), ("1d", np.ones(40)), ("small", np.ones((5, 5))),
+     ("str", "abc"), ("none", None), ("complex", np.ones((40, 40)) * 1j), ("empty", np.ones((0, 40)))])
+bad(features.find_checkerboard_corners, "inner_corners", [("one", (1, 3)), ("float", (4.0, 3)),
+                                                          ("str", "4x3"), ("none", None)])
+bad(features.find_checkerboard_corners, "mask", [("shape", np.ones((4, 4), bool))])
+bad(features.find_checkerboard_corners, "sigma", [("negative", -1.0), ("nan", NAN), ("str", "x")])
+bad(features.ellipse_centre_bias, "camera", CAMERA_BAD)
+bad(features.ellipse_centre_bias, "centre", _arrays_bad((3,)) + [("behind", [0.0, 0.0, -20.0])])
+bad(features.ellipse_centre_bias, "normal", _arrays_bad((3,)) + [("zero", [0.0, 0.0, 0.0])])
+bad_kwargs("broadcast", features.ellipse_centre_bias, "radius", centre=np.zeros((2, 3)),
+           radius=[0.1, 0.2, 0.3])
+CASES.append(("ellipse_centre_bias-broadcast-names-all", features.ellipse_centre_bias,
+              {**DEFAULTS[features.ellipse_centre_bias], "centre": np.zeros((2, 3)),
+               "normal": np.tile([0.0, 0.0, 1.0], (4, 1)), "radius": [0.1, 0.2, 0.3]},
+              ("centre", "normal", "radius")))
+# Centre 0.5 in front of the camera, plane almost edge-on: the rim of radius 3 reaches
+# X3 = 0.5 - 3 cos(atan(0.1)) < 0, so the radius is at fault, not the centre.
+bad_kwargs("rim-behind", features.ellipse_centre_bias, "radius", centre=[0.0, 0.0, -9.5],
+           normal=[1.0, 0.0, 0.1], radius=3.0)
+bad(features.ellipse_centre_bias, "radius", [("nan", NAN), ("inf", INF), ("negative", -0.5), ("zero", 0.0),
+                                             ("str", "x"), ("none", None), ("complex", 1j)])
 
 
 def _case_marks(case_id, func):
