@@ -26,13 +26,16 @@ fixing them turns the marker into a failure to be removed.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import fnmatch
 import functools
 import importlib
+import importlib.util
 import inspect
 import pkgutil
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -239,9 +242,13 @@ def test_contract_cli_subcommands():
 NOTES_REF = re.compile(r"§|eq\.|App\.|Appendix|Table|Figure|References")
 
 # Every module of the package, found by walking it: a module added tomorrow is covered too.
-# __main__ is left out because importing it runs the command line (`python -m camcourse`).
-ALL_MODULES = sorted(["camcourse"] + [m.name for m in pkgutil.walk_packages(camcourse.__path__, "camcourse.")
-                                      if m.name != "camcourse.__main__"])
+# Left out of the import, each for a reason: __main__ runs the command line when imported
+# (`python -m camcourse`); the grading kernel's files run only inside a graded kernel, whose
+# import path holds the student-side stub (`camcourse._harvest` exists only there), so
+# they are compiled instead.
+NOT_IMPORTED = ("camcourse.__main__", "camcourse.grading._kernel.")
+WALKED = sorted(["camcourse"] + [m.name for m in pkgutil.walk_packages(camcourse.__path__, "camcourse.")])
+ALL_MODULES = [m for m in WALKED if not m.startswith(NOT_IMPORTED)]
 PUBLIC_MODULES = [m for m in ALL_MODULES if not any(part.startswith("_") for part in m.split("."))]
 
 
@@ -250,6 +257,18 @@ def test_the_walk_finds_the_package():
     # modules the rest of this file names.
     assert {f"camcourse.{m}" for m in LIBRARY_MODULES + OTHER_MODULES} <= set(ALL_MODULES)
     assert "camcourse._validate" in ALL_MODULES
+
+
+@pytest.mark.parametrize("name", sorted(set(WALKED) - set(ALL_MODULES)))
+def test_modules_not_imported_compile_and_have_a_docstring(name):
+    spec = importlib.util.find_spec(name.rpartition(".")[0] or name)
+    folder = Path(spec.origin).parent
+    path = folder / f"{name.rpartition('.')[2]}.py"
+    if not path.exists():
+        path = folder / name.rpartition(".")[2] / "__init__.py"
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))   # a syntax error fails here
+    compile(tree, str(path), "exec")
+    assert (ast.get_docstring(tree) or "").strip(), f"{name} has no module docstring"
 
 
 @pytest.mark.parametrize("name", ALL_MODULES)
@@ -276,6 +295,14 @@ NUMPYDOC_WAIVED: dict[str, str] = {
     "camcourse.sensor.gamma_correct:SA03": "See Also description in lower case",
     # A parameter description starts with a lower-case word. Owner: calib.
     "camcourse.calibio.photos_from_upload:PR08": "parameter description in lower case",
+    # Public (in __all__) without a docstring since the split of batch.py and sandbox.py.
+    # Owner: grading.
+    "camcourse.grading.judge.judge_question:GL08": "no docstring",
+    "camcourse.grading.judge.expected_outputs:GL08": "no docstring",
+    "camcourse.grading.report.csv_text:GL08": "no docstring",
+    "camcourse.grading.report.feedback_path:GL08": "no docstring",
+    "camcourse.grading.sandbox_mode.legacy_drop_possible:GL08": "no docstring",
+    "camcourse.grading.submissions.guess_exercise:GL08": "no docstring",
 }
 
 
