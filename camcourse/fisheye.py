@@ -50,6 +50,21 @@ _LIMIT = {"perspective": np.pi / 2, "equidistant": np.pi, "equisolid": np.pi,
 _RHO_LIMIT = {"perspective": np.inf, "equidistant": np.inf, "equisolid": 2.0, "stereographic": np.inf,
               "orthographic": 1.0}
 
+_Map = Callable[[np.ndarray], np.ndarray]
+# Each model's rho(theta) and its inverse theta(rho), side by side so that a
+# model is added (or corrected) in one place.
+_MAPS: dict[str, tuple[_Map, _Map]] = {
+    "perspective": (np.tan, np.arctan),
+    "equidistant": (lambda a: a, lambda p: p),
+    "equisolid": (lambda a: 2.0 * np.sin(a / 2.0), lambda p: 2.0 * np.arcsin(p / 2.0)),
+    "stereographic": (lambda a: 2.0 * np.tan(a / 2.0), lambda p: 2.0 * np.arctan(p / 2.0)),
+    "orthographic": (np.sin, np.arcsin),
+}
+
+
+def _scalar_or_array(a: np.ndarray) -> float | NDArray[np.float64]:
+    return float(a) if np.ndim(a) == 0 else a
+
 
 def _check_model(model):
     if model not in MODELS:
@@ -92,12 +107,7 @@ def radius(theta: ArrayLike, model: str = "equidistant") -> float | NDArray[np.f
     [0.524 1.047 1.553]
     """
     t = _in_range(theta, "theta", _LIMIT, model)
-    rho_of: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-        "perspective": np.tan, "equidistant": lambda a: a,
-        "equisolid": lambda a: 2.0 * np.sin(a / 2.0),
-        "stereographic": lambda a: 2.0 * np.tan(a / 2.0), "orthographic": np.sin}
-    rho = rho_of[model](t)
-    return float(rho) if np.ndim(rho) == 0 else rho
+    return _scalar_or_array(_MAPS[model][0](t))
 
 
 def angle(rho: ArrayLike, model: str = "equidistant") -> float | NDArray[np.float64]:
@@ -121,12 +131,7 @@ def angle(rho: ArrayLike, model: str = "equidistant") -> float | NDArray[np.floa
     60.0
     """
     r = _in_range(rho, "rho", _RHO_LIMIT, model)
-    theta_of: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-        "perspective": np.arctan, "equidistant": lambda p: p,
-        "equisolid": lambda p: 2.0 * np.arcsin(p / 2.0),
-        "stereographic": lambda p: 2.0 * np.arctan(p / 2.0), "orthographic": np.arcsin}
-    theta = theta_of[model](r)
-    return float(theta) if np.ndim(theta) == 0 else theta
+    return _scalar_or_array(_MAPS[model][1](r))
 
 
 def project(X: ArrayLike, model: str = "equidistant") -> NDArray[np.float64]:
@@ -189,7 +194,7 @@ def polynomial_radius(theta: ArrayLike, k: ArrayLike) -> float | NDArray[np.floa
     """
     r = np.asarray(radius(theta, "perspective"))
     out = distortion.radial_factor(r, k) * r
-    return float(out) if np.ndim(out) == 0 else out
+    return _scalar_or_array(out)
 
 
 def fit_radial_polynomial(theta_max: float, model: str = "equidistant",

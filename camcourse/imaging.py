@@ -279,12 +279,32 @@ def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=
     if not isinstance(target, Target):
         raise ValueError(f"target must be a camcourse.targets.Target, got {type(target).__name__}")
     supersample = as_int_in_range(supersample, "supersample", 1, 16)
-    dark, light, background = (as_scalar_in_range(v, name, 0.0, 1.0) for v, name in
-                               ((dark, "dark"), (light, "light"), (background, "background")))
+    shades = tuple(as_scalar_in_range(v, name, 0.0, 1.0) for v, name in
+                   ((dark, "dark"), (light, "light"), (background, "background")))
     if noise is not None and not callable(noise):
         raise ValueError(f"noise must be a callable noise(image, rng) or None, got {type(noise).__name__}")
     if defocus is not None:
         defocus = as_positive_scalar(defocus, "defocus", allow_zero=True)
+    shade_at, valid = _pixel_shader(camera, target, image_size, shades)
+    image = np.where(valid, _antialiased(shade_at, valid, supersample), 0.0)
+    if defocus:
+        image = _defocus(image, defocus)
+    if noise is not None:
+        image = np.asarray(noise(image, as_rng(rng)), dtype=float)
+        if image.shape != valid.shape:
+            raise ValueError(f"noise must return an image of shape {valid.shape}, got {image.shape}")
+        # np.clip below would pass NaN through silently.
+        as_float_array(image, "noise(image, rng)")
+    return np.clip(image, 0.0, 1.0)
+
+
+def _pixel_shader(camera, target, image_size, shades):
+    """``shade_at(oc, orow, idx=None)``: the shade seen at an offset from pixel centres, and the valid mask.
+
+    ``oc`` and ``orow`` are offsets in pixels (arrays broadcasting against
+    the image, or against ``(len(idx), k)`` when ``idx`` picks flat pixel
+    indices); ``shades`` is ``(dark, light, background)``.
+    """
     x, valid = pixel_rays(camera, image_size)
     # Derivatives of x across pixels, for the first-order step to each sub-sample.
     # Invalid pixels are NaN and stay black; the differences of a valid pixel next to one
@@ -295,9 +315,9 @@ def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=
     dx_col = np.nan_to_num(dx_col, nan=0.0)
     dx_row = np.nan_to_num(dx_row, nan=0.0)
     maps = [_plane_maps(camera, p) for p in target.planes]
+    dark, light, background = shades
 
     def shade_at(oc, orow, idx=None):
-        """Shade seen by the ray at offset (oc, orow) from pixel centres (all pixels, or flat idx)."""
         if idx is None:
             xc, dc, dr = x, dx_col, dx_row
         else:
@@ -307,6 +327,11 @@ def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=
         x2 = xc[..., 1] + oc * dc[..., 1] + orow * dr[..., 1]
         return _trace(x1, x2, target.planes, maps, dark, light, background)[0]
 
+    return shade_at, valid
+
+
+def _antialiased(shade_at, valid, supersample):
+    """Each pixel's mean shade: its centre's where the pixel is uniform, ``supersample**2`` rays where not."""
     # Most pixels see one shade only: test the centre and the four corners of every pixel
     # and spend rays only on the pixels where they disagree (features are assumed larger
     # than a pixel, as they must be to be measured at all).
@@ -327,16 +352,7 @@ def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=
     orow = (ri + jitter.random((len(idx), ci.size))) / supersample - 0.5
     total = centre.copy()
     total.reshape(-1)[idx] = shade_at(oc, orow, idx).mean(axis=1)
-    image = np.where(valid, total, 0.0)
-    if defocus:
-        image = _defocus(image, defocus)
-    if noise is not None:
-        image = np.asarray(noise(image, as_rng(rng)), dtype=float)
-        if image.shape != valid.shape:
-            raise ValueError(f"noise must return an image of shape {valid.shape}, got {image.shape}")
-        # np.clip below would pass NaN through silently.
-        as_float_array(image, "noise(image, rng)")
-    return np.clip(image, 0.0, 1.0)
+    return total
 
 
 def sensor_noise(sensor, peak_flux, exposure_time):
