@@ -134,7 +134,7 @@ def _pixel(poisson=True, clip_before_noise=False, rounding=True, fixed_seed=Fals
         lam = (flux + (0.0 if no_dark else dark)) * t
         if two_valued:
             # Deterministic values with the model's mean and variance (the hole of the old check).
-            mean, var, _, _ = QUESTIONS["pixel_noise"].reference(flux, t, dark, read_noise, gain, full_well, n, seed)
+            mean, var, _, _ = QUESTIONS["simulate_pixel"].reference(flux, t, dark, read_noise, gain, full_well, n, seed)
             return np.rint(mean + np.sqrt(var) * np.where(np.arange(n) % 2 == 0, 1.0, -1.0))
         e = rng.poisson(lam, size=n).astype(float) if poisson else rng.normal(lam, np.sqrt(lam), size=n)
         if clip_before_noise:
@@ -247,7 +247,7 @@ WRONG = {
     },
     "depth_of_field": {"H without + f": _dof_approx_H,
                        "near and far swapped": lambda *a: sol("depth_of_field")(*a)[::-1]},
-    "hyperfocal": {"H without + f": lambda f, n, c: f * f / (n * c),
+    "hyperfocal_distance": {"H without + f": lambda f, n, c: f * f / (n * c),
                    "H = f^2 / (n c) - f": lambda f, n, c: f * f / (n * c) - f,
                    "H = f / (n c)": lambda f, n, c: f / (n * c)},
     "airy_diameter": {"radius 1.22 lambda n": lambda n, lam: 1.22 * lam * n,
@@ -270,7 +270,7 @@ WRONG = {
     "distort": {"k1 r + k2 r^2 (radius, not squared)": lambda x, k: x * (1 + k[0] * np.linalg.norm(x, axis=1)[:, None]
                                                                          + k[1] * np.linalg.norm(x, axis=1)[:, None] ** 2),
                 "divides": lambda x, k: x / (1 + k[0] * np.sum(x**2, 1)[:, None] + k[1] * np.sum(x**2, 1)[:, None] ** 2)},
-    "undistort": {"one fixed-point step": lambda y, k: y / (1 + k[0] * np.sum(y**2, 1)[:, None] + k[1] * np.sum(y**2, 1)[:, None] ** 2),
+    "undistort_newton": {"one fixed-point step": lambda y, k: y / (1 + k[0] * np.sum(y**2, 1)[:, None] + k[1] * np.sum(y**2, 1)[:, None] ** 2),
                   "distort instead": lambda y, k: sol("distort")(y, k),
                   "first-order inverse y (1 - k1 r^2)": lambda y, k: y * (1 - k[0] * np.sum(y**2, 1)[:, None])},
     "fold_radius": {"root of 1 + k1 r^2 (collapse, not fold)": lambda k1, k2: 1 / np.sqrt(-k1) if k1 < 0 else np.inf,
@@ -308,10 +308,10 @@ WRONG = {
     "canonical_rotvec": {"-r at |r| = pi always": _canonical_always_flip,
                          "angle wrapped, axis not flipped": _canonical_no_axis_flip,
                          "unchanged": lambda r: np.asarray(r, dtype=float)},
-    "gamma": {"gamma instead of 1/gamma": _gamma_exponent_gamma,
+    "gamma_correct": {"gamma instead of 1/gamma": _gamma_exponent_gamma,
               "no clipping": lambda v, g, vm: vm * (np.asarray(v) / vm) ** (1 / g),
               "not scaled by v_max": lambda v, g, vm: np.clip(v, 0, vm) ** (1 / g)},
-    "pixel_noise": {"Gaussian shot noise": _pixel(poisson=False),
+    "simulate_pixel": {"Gaussian shot noise": _pixel(poisson=False),
                     "clips electrons before the read noise": _pixel(clip_before_noise=True),
                     "no rounding": _pixel(rounding=False),
                     "two-valued array with the model's moments": _pixel(two_valued=True),
@@ -330,14 +330,14 @@ WRONG = {
     "bayer_mosaic": {"pattern read column by column": _mosaic_column_major,
                      "B, G, R channel order": lambda rgb, p: sol("bayer_mosaic")(rgb[..., ::-1], p),
                      "grey average": lambda rgb, p: rgb.mean(axis=2)},
-    "demosaic": {"missing samples left at zero": lambda raw, p: sol("bayer_mosaic")(
+    "demosaic_bilinear": {"missing samples left at zero": lambda raw, p: sol("bayer_mosaic")(
                      np.ones(raw.shape + (3,)), p)[..., None] * 0 + _masked(raw, p),
                  "channels first": lambda raw, p: np.moveaxis(sol("demosaic_bilinear")(raw, p), 2, 0),
                  "pattern transposed": lambda raw, p: sol("demosaic_bilinear")(raw, p[0] + p[2] + p[1] + p[3])},
     "homography": {"no normalization": _homography_unnormalized,
                    "transposed": lambda ab, xi: sol("homography")(ab, xi).T,
                    "inverse (image to plane)": lambda ab, xi: np.linalg.inv(sol("homography")(ab, xi))},
-    "circle_bias": {"H C H^T": _bias_wrong_conic, "not dehomogenized": _bias_not_dehomogenized,
+    "circle_centre_bias": {"H C H^T": _bias_wrong_conic, "not dehomogenized": _bias_not_dehomogenized,
                     "projected minus ellipse": lambda H, r: -sol("circle_centre_bias")(H, r),
                     "zero (no bias)": lambda H, r: np.zeros(2)},
     "saddle_point": {"(row, col) swapped": lambda p: sol("saddle_point")(p)[::-1],
@@ -392,18 +392,18 @@ def test_messages_name_the_usual_mistake():
     def first(qid, func):
         return " ".join(m for _, m in hidden_failures(qid, func, SEEDS[0]))
 
-    assert "adds f" in first("hyperfocal", WRONG["hyperfocal"]["H without + f"])
-    assert "1 / gamma" in first("gamma", _gamma_exponent_gamma)
+    assert "adds f" in first("hyperfocal_distance", WRONG["hyperfocal_distance"]["H without + f"])
+    assert "1 / gamma" in first("gamma_correct", _gamma_exponent_gamma)
     assert "(row, column) swapped" in first("saddle_point", WRONG["saddle_point"]["(row, col) swapped"])
     assert "ROW by row" in first("bayer_mosaic", _mosaic_column_major)
     assert "not a rotation" in first("unpack_dlt", _unpack_no_orthogonalization)
     assert "finite differences" in first("jacobian", _fd_jacobian(1e-6))
     assert "Marquardt" in first("lm_step", WRONG["lm_step"]["lam * I (Levenberg)"])
-    assert "no noise left" in first("pixel_noise", _pixel(clip_before_noise=True))
-    assert "Poisson" in first("pixel_noise", _pixel(poisson=False))
-    assert "whole numbers" in first("pixel_noise", _pixel(rounding=False))
-    assert "different seeds gave exactly the same values" in first("pixel_noise", _pixel(fixed_seed=True))
-    assert "same seed gave different values" in first("pixel_noise", _pixel_global())
+    assert "no noise left" in first("simulate_pixel", _pixel(clip_before_noise=True))
+    assert "Poisson" in first("simulate_pixel", _pixel(poisson=False))
+    assert "whole numbers" in first("simulate_pixel", _pixel(rounding=False))
+    assert "different seeds gave exactly the same values" in first("simulate_pixel", _pixel(fixed_seed=True))
+    assert "same seed gave different values" in first("simulate_pixel", _pixel_global())
     assert "DERIVATIVE" in first("fold_radius", WRONG["fold_radius"]["root of 1 + k1 r^2 (collapse, not fold)"])
     assert "1 / K" in first("ptc_gain", WRONG["ptc_gain"]["mean against variance (1/K)"])
     assert "intercept" in first("ptc_gain", WRONG["ptc_gain"]["line through the origin"])
@@ -485,7 +485,7 @@ PIXEL_CASES = [(1000.0, 0.1, 50.0, 5.0, 0.5, 20000.0), (2.0, 1.0, 0.5, 0.0, 1.0,
 @pytest.mark.parametrize("flux, t, dark, r, gain, fw", PIXEL_CASES)
 def test_library_sensor_passes_the_exercise_pixel_check(flux, t, dark, r, gain, fw):
     """Frames from ``Sensor.capture`` are samples of the exercise's model, saturation included."""
-    q = QUESTIONS["pixel_noise"]
+    q = QUESTIONS["simulate_pixel"]
     n = 20000
     frame = _sensor(r, gain, fw, dark).capture(flux, t, rng=7, shape=(n,)).astype(float)
     case = Case((flux, t, dark, r, gain, fw, n, 7), "library")
@@ -497,7 +497,7 @@ def test_exercise_pixel_and_library_draw_the_same_distribution(flux, t, dark, r,
     from scipy.stats import ks_2samp
 
     n = 20000
-    ours = sol("pixel_noise")(flux, t, dark, r, gain, fw, n, 3)
+    ours = sol("simulate_pixel")(flux, t, dark, r, gain, fw, n, 3)
     lib = _sensor(r, gain, fw, dark).capture(flux, t, rng=4, shape=(n,)).astype(float)
     if np.all(ours == ours[0]):
         assert np.all(lib == ours[0])           # saturated: both read gain * full_well, no noise
@@ -508,7 +508,7 @@ def test_exercise_pixel_and_library_draw_the_same_distribution(flux, t, dark, r,
 
 def test_exercise_pixel_moments_match_the_library_theory():
     """Where the library's moment formula is exact enough (read noise of several DN), they agree."""
-    q = QUESTIONS["pixel_noise"]
+    q = QUESTIONS["simulate_pixel"]
     for flux, t, dark, r, gain, fw in [(1000.0, 0.1, 50.0, 5.0, 0.5, 20000.0), (3000.0, 0.5, 20.0, 8.0, 2.5, 20000.0),
                                        (1e6, 1.0, 10.0, 3.0, 2.0, 5000.0), (980.0, 1.0, 0.0, 4.0, 1.0, 1000.0)]:
         mean, var, _, _ = q.reference(flux, t, dark, r, gain, fw, 1, 0)
@@ -518,7 +518,7 @@ def test_exercise_pixel_moments_match_the_library_theory():
 
 
 def test_saturated_pixel_has_no_noise_in_both():
-    ours = sol("pixel_noise")(1e6, 1.0, 10.0, 3.0, 2.0, 5000.0, 1000, 0)
+    ours = sol("simulate_pixel")(1e6, 1.0, 10.0, 3.0, 2.0, 5000.0, 1000, 0)
     lib = _sensor(3.0, 2.0, 5000.0, 10.0).capture(1e6, 1.0, rng=0, shape=(1000,))
     assert ours.var() == 0 and float(lib.var()) == 0 and ours[0] == float(lib[0]) == 10000.0
 

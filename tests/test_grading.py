@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -38,7 +39,6 @@ STUDENT = ROOT / "exercises"
 SUBMISSIONS = Path(__file__).resolve().parent / "submissions"
 
 
-
 def _source_namespace(exercise: str) -> dict:
     """Execute an instructor source in-process and return its namespace (check output silenced)."""
     nb = nbformat.read(SOURCES / f"{exercise}.ipynb", as_version=4)
@@ -52,12 +52,92 @@ def _source_namespace(exercise: str) -> dict:
 
 # --- registry -----------------------------------------------------------------------------
 
+def test_every_question_id_is_the_function_the_student_writes():
+    """The exercise's ``def``, its ``check(...)`` call, the CSV column and the feedback say one name."""
+    for q in QUESTIONS.values():
+        assert q.id == q.function, q
+    for path in sorted(SOURCES.glob("*.ipynb")):
+        code = "\n".join(c.source for c in nbformat.read(path, as_version=4).cells if c.cell_type == "code")
+        calls = re.findall(r"check\(\s*[\"']([A-Za-z0-9_]+)[\"']\s*,\s*([A-Za-z0-9_]+)\s*\)", code)
+        assert calls, path
+        for qid, func in calls:
+            assert qid == func and qid in QUESTIONS, (path.name, qid, func)
+        assert {q for q, _ in calls} == set(EXERCISES[path.stem].questions), path.name
+
+
+def test_lecture_notebooks_name_real_question_ids():
+    """A lecture's last cell lists its exercise's questions by the ids a student reads there."""
+    named = 0
+    for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        for cell in nbformat.read(path, as_version=4).cells:
+            if cell.cell_type != "markdown":
+                continue
+            for group in re.findall(r"\(questions ([^)]*)\)", cell.source):
+                ids = re.findall(r"`([A-Za-z0-9_]+)`", group)
+                assert ids and set(ids) <= set(QUESTIONS), (path.name, sorted(set(ids) - set(QUESTIONS)))
+                named += len(ids)
+    assert named >= 25
+
+
+def test_register_refuses_an_id_that_is_not_the_function_name():
+    q = QUESTIONS["skew"]
+    with pytest.raises(ValueError, match="must be the name of the function"):
+        registry.register(dataclasses.replace(q, id="skew_matrix"))
+    with pytest.raises(ValueError, match="old id"):
+        registry.register(dataclasses.replace(q, id="gamma", function="gamma"))
+    assert "skew_matrix" not in QUESTIONS and QUESTIONS["skew"] is q
+
+
+def test_old_question_ids_still_check_with_a_note(capsys):
+    """A notebook released before the rename keeps working: ``check("gamma", ...)`` checks gamma_correct."""
+    assert set(registry.RENAMED_IDS.values()) <= set(QUESTIONS)
+    assert not set(registry.RENAMED_IDS) & set(QUESTIONS)
+    ns = _source_namespace("05-sensor-colour")
+    capsys.readouterr()
+    res = run_checks("gamma", ns["gamma_correct"])
+    assert res.ok and res.question_id == "gamma_correct"
+    check("gamma", ns["gamma_correct"])
+    out = capsys.readouterr().out
+    assert "'gamma' is now called 'gamma_correct'" in out and "\u2713 gamma_correct" in out
+    with pytest.raises(ValueError, match="question_id must be a string"):
+        run_checks(["gamma"], ns["gamma_correct"])
+
+
+def test_an_old_state_keeps_its_points_under_the_new_ids(tmp_path):
+    """Records signed before the rename are shown with today's ids: same points, no second column."""
+    from camcourse.grading import batch, report
+    from camcourse.grading.grades import QuestionGrade, SubmissionGrade
+    from camcourse.grading.state import GraderState
+
+    state = GraderState(tmp_path / "state")
+    old = SubmissionGrade("ada", "0" * 64, exercise="05-sensor-colour",
+                          questions=[QuestionGrade("gamma", 1, 1, 5, 5), QuestionGrade("pixel_noise", 2, 1.5, 3, 4),
+                                     QuestionGrade("ptc_gain", 2, 2, 4, 4)])
+    state.save(old.record())
+    records, rejected = batch._signed_records(state)
+    assert rejected == 0 and state.verify(state.load("ada", "05-sensor-colour"))     # the file is untouched
+    [rec] = records
+    assert [q["id"] for q in rec["questions"]] == ["gamma_correct", "simulate_pixel", "ptc_gain"]
+    rows = list(csv.DictReader(io.StringIO(report.csv_text(records))))
+    assert rows[0]["gamma_correct"] == "1" and rows[0]["simulate_pixel"] == "1.5" and rows[0]["total"] == "4.5"
+    assert "gamma" not in rows[0] and "pixel_noise" not in rows[0]
+    assert "`simulate_pixel`" in report.feedback_markdown(SubmissionGrade.from_record(rec))
+
+
+def test_the_exercise_is_recognised_from_old_check_ids():
+    from camcourse.grading.submissions import guess_exercise
+
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+        'check("gamma", gamma_correct)\ncheck("demosaic", demosaic_bilinear)')])
+    assert guess_exercise(nb) == "05-sensor-colour"
+
+
 def test_registry_covers_the_issue():
     assert len(EXERCISES) >= 5
     assert len(QUESTIONS) >= 15
     wanted = {"f_number", "exposure_ratio", "circle_of_confusion", "depth_of_field", "skew", "rodrigues",
-              "rotvec_from_matrix", "project", "undistort", "dlt_matrix", "unpack_dlt", "residual",
-              "jacobian", "gamma", "pixel_noise", "demosaic"}
+              "rotvec_from_matrix", "project", "undistort_newton", "dlt_matrix", "unpack_dlt", "residual",
+              "jacobian", "gamma_correct", "simulate_pixel", "demosaic_bilinear"}
     assert wanted <= set(QUESTIONS)
     for q in QUESTIONS.values():
         assert q.points > 0
@@ -72,7 +152,7 @@ def test_hidden_cases_contain_the_edge_cases():
     assert "angle 0" in labels and "exactly pi" in labels and "pi - 1e-6" in labels
     on_axis = QUESTIONS["project"].cases(True, 0)
     assert any("on the optical axis" in c.label for c in on_axis)
-    assert any("saturated" in c.label for c in QUESTIONS["pixel_noise"].cases(True, 0))
+    assert any("saturated" in c.label for c in QUESTIONS["simulate_pixel"].cases(True, 0))
     # Hidden inputs depend on the seed; public ones never change.
     a, b = QUESTIONS["rodrigues"].cases(True, 1), QUESTIONS["rodrigues"].cases(True, 2)
     assert not np.allclose(a[-1].args[0], b[-1].args[0])
@@ -119,7 +199,7 @@ def test_projection_reference_matches_opencv():
 
 def test_demosaic_reference_matches_colour_demosaicing_inside():
     cd = pytest.importorskip("colour_demosaicing")
-    q = QUESTIONS["demosaic"]
+    q = QUESTIONS["demosaic_bilinear"]
     for case in q.cases(True, 5):
         raw, pattern = case.args
         theirs = cd.demosaicing_CFA_Bayer_bilinear(raw, pattern)
@@ -152,7 +232,7 @@ def test_jacobian_reference_principal_point_columns_are_identity():
 
 
 def test_noise_reference_matches_monte_carlo():
-    ref = QUESTIONS["pixel_noise"].reference
+    ref = QUESTIONS["simulate_pixel"].reference
     mean, var, _, _ = ref(1000.0, 0.1, 50.0, 5.0, 0.5, 20000.0, 10, 0)
     rng = np.random.default_rng(0)
     e = rng.poisson(105.0, 400_000) + rng.normal(0, 5.0, 400_000)
@@ -392,20 +472,20 @@ def test_collect_submissions_rejects_duplicates_and_missing(tmp_path):
 def test_sandbox_files_round_trip(tmp_path):
     from camcourse.grading.sandbox import read_outputs, write_inputs
 
-    cases = QUESTIONS["demosaic"].cases(False)
-    spec = json.loads(write_inputs(tmp_path, "demosaic", "demosaic_bilinear", 1, cases).read_text())
+    cases = QUESTIONS["demosaic_bilinear"].cases(False)
+    spec = json.loads(write_inputs(tmp_path, "demosaic_bilinear", "demosaic_bilinear", 1, cases).read_text())
     assert spec["cases"][0][1] == ["str", "RGGB"] and spec["cases"][0][0] == ["array", None]
-    assert read_outputs(tmp_path, "demosaic", len(cases), 1).problem == "no outputs came back from the notebook"
-    (tmp_path / "answers_demosaic.json").write_text(json.dumps(["ok"] * len(cases)))
-    np.savez(tmp_path / "answers_demosaic.npz", c0_o0=np.ones(2))
-    run = read_outputs(tmp_path, "demosaic", len(cases), 1)
+    assert read_outputs(tmp_path, "demosaic_bilinear", len(cases), 1).problem == "no outputs came back from the notebook"
+    (tmp_path / "answers_demosaic_bilinear.json").write_text(json.dumps(["ok"] * len(cases)))
+    np.savez(tmp_path / "answers_demosaic_bilinear.npz", c0_o0=np.ones(2))
+    run = read_outputs(tmp_path, "demosaic_bilinear", len(cases), 1)
     assert np.array_equal(run.outputs[0][0], np.ones(2)) and run.statuses[1].startswith("format:")
     # An object array would need pickle to load: it is refused, never unpickled.
-    np.savez(tmp_path / "answers_demosaic.npz", c0_o0=np.array([object()], dtype=object))
-    run = read_outputs(tmp_path, "demosaic", len(cases), 1)
+    np.savez(tmp_path / "answers_demosaic_bilinear.npz", c0_o0=np.array([object()], dtype=object))
+    run = read_outputs(tmp_path, "demosaic_bilinear", len(cases), 1)
     assert run.outputs == {} and run.statuses[0].startswith("format:")
-    (tmp_path / "answers_demosaic.json").write_text("[1, 2]")
-    assert read_outputs(tmp_path, "demosaic", len(cases), 1).problem == "the outputs came back malformed"
+    (tmp_path / "answers_demosaic_bilinear.json").write_text("[1, 2]")
+    assert read_outputs(tmp_path, "demosaic_bilinear", len(cases), 1).problem == "the outputs came back malformed"
 
 
 def test_finished_kernels_are_forgotten(tmp_path):

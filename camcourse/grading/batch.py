@@ -56,7 +56,7 @@ from .gradebook import load_policy, render_gradebook
 from .grades import FINAL_STATUSES, QuestionGrade, SubmissionGrade
 from .judge import expected_outputs, is_degenerate, judge_question
 from .redact import TEXT_LIMIT, Redactor
-from .registry import questions_for
+from .registry import migrate_record, questions_for
 from .report import ReportWriter, feedback_markdown
 from .state import GraderState, StateError
 from .static import analyze_notebook, forbidden_reasons, review_reasons
@@ -222,6 +222,12 @@ def _read_submissions(paths, only) -> tuple:
         s.data = s.path.read_bytes()
         s.sha256 = hashlib.sha256(s.data).hexdigest()
     return everyone, subs
+
+
+def _signed_records(state: GraderState) -> tuple:
+    """The state's signed records, with today's question ids (an old state keeps its points), and the rejected count."""
+    records, rejected = state.records()
+    return [migrate_record(r) for r in records], rejected
 
 
 def _select_mode(allow_unsafe: bool, say):
@@ -417,7 +423,7 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
     everyone, subs = _read_submissions(paths, only)
     mode = _select_mode(allow_unsafe, say)
 
-    records, rejected = state.records()
+    records, rejected = _signed_records(state)
     if rejected:
         say(f"ignored {rejected} result file(s) in {state.root} not signed by this grader; "
             "those submissions are graded again")
@@ -455,7 +461,7 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
             signal.signal(signal.SIGTERM, old_term)
         # Render everything once more from the signed records: whatever anyone wrote over
         # these files meanwhile is replaced by the grader's own.
-        final, _ = state.records()
+        final, _ = _signed_records(state)
         out.render(final)
         bar.close()
         shutil.rmtree(tmp_root, ignore_errors=True)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .registry import OutputFormatError, get_question, normalize_output
+from .registry import OutputFormatError, canonical_id, get_question, normalize_output
 
 __all__ = ["check", "run_checks", "CheckResult"]
 
@@ -133,6 +133,7 @@ def run_checks(question_id: str, func) -> CheckResult:
     False
     """
     question = get_question(question_id)
+    question_id = question.id            # an old id (``"gamma"``) reports under today's
     start = time.perf_counter()
     result = CheckResult(question_id, 0, 0, format_only=question.public_compare is not None)
     if not callable(func):
@@ -200,4 +201,8 @@ def check(question_id: str, func) -> None:
     ✓ f_number: all 4 public checks passed.
     These were the public checks only: ...
     """
-    print(run_checks(question_id, func).message())
+    result = run_checks(question_id, func)
+    if isinstance(question_id, str) and canonical_id(question_id) != question_id:
+        print(f"(question {question_id!r} is now called {result.question_id!r}, the name of the function: "
+              f"write check({result.question_id!r}, {result.question_id}))")
+    print(result.message())

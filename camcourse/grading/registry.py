@@ -1,8 +1,9 @@
 """The question registry: what each exercise asks for, and how an answer is judged.
 
 Every graded question of the exercise notebooks (``exercises/``) is one
-:class:`Question`: an id, its points, the name of the function the student
-defines, a reference implementation (a camcourse function, or a small one
+:class:`Question`: an id, which is the name of the function the student
+defines (``check("undistort_newton", undistort_newton)``; :func:`register`
+refuses any other id), its points, a reference implementation (a camcourse function, or a small one
 written here when the exercise's signature differs from the library's), a
 generator of inputs from a seed, a comparator with its tolerances, and the
 modules the answer may not use.
@@ -56,6 +57,9 @@ __all__ = [
     "DEFAULT_FORBIDDEN",
     "ROTATION_FORBIDDEN",
     "PUBLIC_SEED",
+    "RENAMED_IDS",
+    "canonical_id",
+    "migrate_record",
 ]
 
 #: Seed of the public cases: the same every time a student runs ``check``.
@@ -139,6 +143,19 @@ class WrittenQuestion:
     lecture: str = ""
 
 
+#: Question ids of earlier releases that differed from the function the student writes, and
+#: their ids now. An old notebook's ``check("gamma", ...)`` still works (with a note), and a
+#: TA's grader state keeps its points: records are read with the ids of today
+#: (:func:`migrate_record`), so no score is lost or shown twice in the CSV.
+RENAMED_IDS = {
+    "hyperfocal": "hyperfocal_distance",
+    "undistort": "undistort_newton",
+    "gamma": "gamma_correct",
+    "pixel_noise": "simulate_pixel",
+    "demosaic": "demosaic_bilinear",
+    "circle_bias": "circle_centre_bias",
+}
+
 QUESTIONS: dict[str, Question] = {}
 EXERCISES: dict[str, Exercise] = {}
 WRITTEN: dict[str, WrittenQuestion] = {}
@@ -150,7 +167,17 @@ def register_exercise(exercise_id: str, title: str) -> None:
 
 
 def register(question: Question) -> Question:
-    """Add a question to the registry (ids are unique across all exercises)."""
+    """Add a question to the registry.
+
+    Ids are unique across all exercises, and an id is the name of the function
+    the student defines, so that the exercise, ``check`` and the grades CSV
+    all say the same word.
+    """
+    if question.id != question.function:
+        raise ValueError(f"question id {question.id!r} must be the name of the function the student "
+                         f"writes, {question.function!r}")
+    if question.id in RENAMED_IDS:
+        raise ValueError(f"question id {question.id!r} is an old id (of {RENAMED_IDS[question.id]!r})")
     if question.id in QUESTIONS:
         raise ValueError(f"question id {question.id!r} is registered twice")
     if question.exercise not in EXERCISES:
@@ -213,10 +240,39 @@ def points_by_lecture() -> dict:
     return dict(sorted(table.items()))
 
 
+def canonical_id(question_id: str) -> str:
+    """Today's id of a question: an old id (:data:`RENAMED_IDS`) mapped, any other returned as it is.
+
+    Examples
+    --------
+    >>> canonical_id("gamma"), canonical_id("skew")
+    ('gamma_correct', 'skew')
+    """
+    return RENAMED_IDS.get(question_id, question_id)
+
+
+def migrate_record(record: dict) -> dict:
+    """A grade record (the grader's state) with the question ids of today; other fields untouched.
+
+    Records are signed as they were written; they are migrated after the
+    signature has been checked, when read, and never rewritten.
+    """
+    questions = record.get("questions")
+    if not isinstance(questions, list) or not any(
+            isinstance(q, dict) and q.get("id") in RENAMED_IDS for q in questions):
+        return record
+    out = dict(record)
+    out["questions"] = [dict(q, id=RENAMED_IDS[q["id"]]) if isinstance(q, dict) and q.get("id") in RENAMED_IDS
+                        else q for q in questions]
+    return out
+
+
 def get_question(question_id: str) -> Question:
-    """Look up a question, with the list of valid ids in the error."""
+    """Look up a question (an old id is accepted: :data:`RENAMED_IDS`), with the valid ids in the error."""
+    if not isinstance(question_id, str):
+        raise ValueError(f"question_id must be a string such as 'skew', got {type(question_id).__name__}")
     try:
-        return QUESTIONS[question_id]
+        return QUESTIONS[canonical_id(question_id)]
     except KeyError:
         raise ValueError(
             f"question_id must be one of {sorted(QUESTIONS)}, got {question_id!r}"

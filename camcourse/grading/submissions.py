@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import registry
-from .registry import EXERCISES, QUESTIONS
+from .registry import EXERCISES, QUESTIONS, canonical_id
 
 __all__ = ["Submission", "collect_submissions", "guess_exercise", "written_answers"]
 
@@ -134,7 +134,7 @@ def guess_exercise(nb) -> str | None:
         return meta["exercise"]
     code = "\n".join(c.get("source", "") if isinstance(c.get("source", ""), str) else "".join(c["source"])
                      for c in nb.get("cells", []) if c.get("cell_type") == "code")
-    ids = set(re.findall(r"check\(\s*['\"]([A-Za-z0-9_]+)['\"]", code))
+    ids = {canonical_id(i) for i in re.findall(r"check\(\s*['\"]([A-Za-z0-9_]+)['\"]", code)}
     defs = set(re.findall(r"^\s*def\s+([A-Za-z_][A-Za-z0-9_]*)", code, flags=re.M))
     best, score = None, 0
     for ex in EXERCISES.values():

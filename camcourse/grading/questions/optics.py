@@ -129,7 +129,7 @@ def _compare_hyperfocal(expected, got, case):
 
 
 register(Question(
-    id="hyperfocal", exercise=EXERCISE, points=1, function="hyperfocal_distance",
+    id="hyperfocal_distance", exercise=EXERCISE, points=1, function="hyperfocal_distance",
     signature="hyperfocal_distance(focal_length, f_number, coc) -> H",
     reference=library_reference("optics", "hyperfocal_distance"), generate=_hyperfocal_cases,
     compare=_compare_hyperfocal, lecture="01",

@@ -110,7 +110,7 @@ def _undistort_cases(rng, hidden):
 
 
 register(Question(
-    id="undistort", exercise=EXERCISE, points=2, function="undistort_newton",
+    id="undistort_newton", exercise=EXERCISE, points=2, function="undistort_newton",
     signature="undistort_newton(y, k) -> x, y and x (N, 2) canonical, k = (k1, k2)",
     reference=library_reference("distortion", "undistort"), generate=_undistort_cases,
     compare=compare_close(rtol=1e-8, atol=1e-10, names=("x",)),
@@ -239,4 +239,4 @@ register(Question(
     hint="first y = (xi - pi) / s (subtract, then divide), then undo the distortion of y",
 ))
 
-set_order(EXERCISE, ["project", "distort", "undistort", "mc_f_and_S", "opencv_tvec", "mc_even_powers", "fold_radius", "mc_barrel", "to_canonical"])
+set_order(EXERCISE, ["project", "distort", "undistort_newton", "mc_f_and_S", "opencv_tvec", "mc_even_powers", "fold_radius", "mc_barrel", "to_canonical"])

@@ -74,7 +74,7 @@ def _compare_gamma(expected, got, case):
 
 
 register(Question(
-    id="gamma", exercise=EXERCISE, points=1, function="gamma_correct",
+    id="gamma_correct", exercise=EXERCISE, points=1, function="gamma_correct",
     signature="gamma_correct(v, gamma, v_max) -> v_out, same shape as v",
     reference=gamma_reference, generate=_gamma_cases,
     compare=_compare_gamma, lecture="10",
@@ -240,7 +240,7 @@ def _noise_cases(rng, hidden):
 
 
 register(Question(
-    id="pixel_noise", exercise=EXERCISE, points=2, function="simulate_pixel",
+    id="simulate_pixel", exercise=EXERCISE, points=2, function="simulate_pixel",
     signature=("simulate_pixel(flux, exposure_time, dark_current, read_noise, gain, full_well, n, seed) "
                "-> (n,) pixel values"),
     reference=noise_reference, generate=_noise_cases, compare=_compare_noise, lecture="10",
@@ -378,7 +378,7 @@ def _demosaic_cases(rng, hidden):
 
 
 register(Question(
-    id="demosaic", exercise=EXERCISE, points=3, function="demosaic_bilinear",
+    id="demosaic_bilinear", exercise=EXERCISE, points=3, function="demosaic_bilinear",
     signature="demosaic_bilinear(raw, pattern) -> rgb, raw (H, W), rgb (H, W, 3)",
     reference=library_reference("color", "demosaic_bilinear"), generate=_demosaic_cases, compare=_compare_demosaic,
     forbidden=("camcourse", "cv2", "colour_demosaicing"), lecture="11",
@@ -431,4 +431,4 @@ register_written(WrittenQuestion(
     prompt="Why a saturated pixel has no noise left, and what clipping before the read noise would predict",
 ))
 
-set_order(EXERCISE, ["gamma", "pixel_noise", "ptc_gain", "exposure_for_snr", "mc_iso", "bayer_mosaic", "demosaic", "mc_demosaic_gamma"])
+set_order(EXERCISE, ["gamma_correct", "simulate_pixel", "ptc_gain", "exposure_for_snr", "mc_iso", "bayer_mosaic", "demosaic_bilinear", "mc_demosaic_gamma"])

@@ -153,7 +153,7 @@ def _compare_bias(expected, got, case):
 
 
 register(Question(
-    id="circle_bias", exercise=EXERCISE, points=2, function="circle_centre_bias",
+    id="circle_centre_bias", exercise=EXERCISE, points=2, function="circle_centre_bias",
     signature="circle_centre_bias(H, radius) -> (2,) pixels, H (3, 3) plane -> image",
     reference=circle_bias_reference, generate=_bias_cases, compare=_compare_bias, lecture="08",
 ))
