@@ -42,6 +42,7 @@ from . import calibio
 from ._validate import as_camera, as_float_array
 from .calibration import calibrate_views
 from .distortion import _distort5_jac, _radial_fold_u, max_radius
+from .rotation import rotvec_to_matrix
 from .targets import checkerboard
 
 __all__ = [
@@ -540,7 +541,7 @@ def _full_covariance(result, W_views):
     with ``J`` the analytic Jacobian over every view; coefficients held fixed
     (zero standard deviation in ``result.std``) are left out.
     """
-    from .calibration import _project_jac, _rodrigues_with_derivative
+    from .calibration.model import _project_jac
 
     cams = result.cameras
     nk = cams[0].k.size
@@ -549,7 +550,7 @@ def _full_covariance(result, W_views):
     ni, V = icols.size, len(cams)
     rows, resid = [], []
     for v, (cam, W) in enumerate(zip(cams, W_views)):
-        R, dR = _rodrigues_with_derivative(cam.rotvec)
+        R, dR = rotvec_to_matrix(cam.rotvec, return_jacobian=True)
         xi, _, J = _project_jac(W[None], R[None], dR[None], cam.t[None], cam.pi, cam.s, cam.k)
         J = J[0].reshape(-1, 10 + nk)
         block = np.zeros((J.shape[0], ni + 6 * V))

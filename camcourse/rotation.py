@@ -19,9 +19,23 @@ algebraically equivalent formulas the one built on the largest of
 ``1 + trace`` and ``1 + 2 r_ii - trace`` (Shepperd's choice). Every branch then
 divides only by a quantity bounded away from zero, and the angle comes from a
 two-argument arc-tangent, so the result is accurate to a few ulp at every angle.
+
+The derivative of Rodrigues' formula with respect to ``r``, which the
+calibration's Levenberg-Marquardt needs (§2.2), comes with the matrix:
+``rotvec_to_matrix(r, return_jacobian=True)``. Its coefficients are even
+functions of the angle whose closed forms cancel near zero, so there their
+Taylor series are used.
+
+References
+----------
+.. [1] G. Gallego, A. Yezzi, "A compact formula for the derivative of a 3-D
+   rotation in exponential coordinates", J. Math. Imaging Vis. 51:378-384, 2015.
 """
 
 from __future__ import annotations
+
+import math
+from typing import Literal, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -75,7 +89,22 @@ def skew(v: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
-def rotvec_to_matrix(r: ArrayLike) -> NDArray[np.float64]:
+@overload
+def rotvec_to_matrix(r: ArrayLike, *, return_jacobian: Literal[False] = ...) -> NDArray[np.float64]: ...
+
+
+@overload
+def rotvec_to_matrix(r: ArrayLike, *,
+                     return_jacobian: Literal[True]) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+
+
+@overload
+def rotvec_to_matrix(r: ArrayLike, *, return_jacobian: bool
+                     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+
+
+def rotvec_to_matrix(r: ArrayLike, *, return_jacobian: bool = False
+                     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Rodrigues' formula: rotation vector to rotation matrix (App. B, Table 1).
 
     ``R = I cos(theta) + (1 - cos(theta)) u u^T + u_x sin(theta)`` with
@@ -86,10 +115,17 @@ def rotvec_to_matrix(r: ArrayLike) -> NDArray[np.float64]:
     r : (..., 3) array_like
         Rotation vectors (radians). Any length below 1e154 is accepted; the
         matrix is periodic in the angle.
+    return_jacobian : bool, optional
+        Also return the derivative of the matrix with respect to ``r``
+        (default False).
 
     Returns
     -------
-    (..., 3, 3) ndarray
+    R : (..., 3, 3) ndarray
+    dR : (..., 3, 3, 3) ndarray
+        Only with ``return_jacobian=True``: ``dR[..., j, k, i]`` is
+        ``d R_jk / d r_i``, the derivative index last as in
+        ``camcourse.calibration.projection_jacobian``.
 
     Notes
     -----
@@ -99,14 +135,39 @@ def rotvec_to_matrix(r: ArrayLike) -> NDArray[np.float64]:
     same quantity without the cancellation in ``1 - cos(theta)``; at
     ``theta = 0`` both limits (1 and 1/2) are taken exactly.
 
+    The derivative: with ``K = r_x``, Rodrigues' formula reads
+    ``R = I + a K + b K^2`` where ``a = sin(theta)/theta`` and
+    ``b = (1 - cos(theta))/theta^2`` (the notes' form, since
+    ``K^2 = r r^T - theta^2 I``). Differentiating, with
+    ``d theta / d r_i = r_i / theta`` and ``dK / d r_i = G_i = (e_i)_x``,
+
+        dR/dr_i = a G_i + b (G_i K + K G_i) + a' r_i K + b' r_i K^2,
+
+    with ``a' = (da/dtheta)/theta = (theta cos - sin)/theta^3`` and
+    ``b' = (db/dtheta)/theta = (theta sin - 2 (1 - cos))/theta^4`` [1]_.
+    Below ``theta = 1e-2`` the four coefficients come from their Taylor
+    series (truncation error below 1e-17), where the closed forms cancel; at
+    ``r = 0``, ``dR/dr_i = G_i``, the small-angle result.
+
     Examples
     --------
     >>> import numpy as np
     >>> R = rotvec_to_matrix([0, 0, np.pi / 2])    # quarter turn about z
     >>> np.round(R @ [1, 0, 0], 12) + 0.0
     array([0., 1., 0.])
+    >>> R, dR = rotvec_to_matrix(np.zeros((4, 3)), return_jacobian=True)
+    >>> dR.shape, bool(np.array_equal(dR[0, :, :, 2], skew([0, 0, 1.0])))   # d R / d r_3 at 0 is (e_3)_x
+    ((4, 3, 3, 3), True)
     """
+    if not isinstance(return_jacobian, (bool, np.bool_)):
+        raise ValueError(f"return_jacobian must be True or False, got {return_jacobian!r}")
     r = as_points(r, "r", 3)
+    R = _rodrigues(r)
+    return (R, _rodrigues_jacobian(r)) if return_jacobian else R
+
+
+def _rodrigues(r):
+    """Rodrigues' formula on validated (..., 3) vectors (see :func:`rotvec_to_matrix`)."""
     lead = r.shape[:-1]
     flat = r.reshape(-1, 3)
     result = np.empty((flat.shape[0], 9))
@@ -140,6 +201,63 @@ def rotvec_to_matrix(r: ArrayLike) -> NDArray[np.float64]:
         np.add(Byz, Ax, out=out[7])
         np.add(c, Bz * z, out=out[8])
     return result.reshape(lead + (3, 3))
+
+
+# G_i = (e_i)_x for the three basis vectors: _G[i] @ v = e_i x v.
+_G = np.zeros((3, 3, 3))
+_G[0, 2, 1], _G[0, 1, 2] = 1.0, -1.0
+_G[1, 0, 2], _G[1, 2, 0] = 1.0, -1.0
+_G[2, 1, 0], _G[2, 0, 1] = 1.0, -1.0
+# Below this angle the coefficients of the derivative come from their series.
+_SERIES_THETA = 1e-2
+
+
+def _series_coefficients(t2):
+    """``a, b, a', b'`` from their Taylor series in ``t2 = theta^2`` (floats or arrays)."""
+    return (1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)),
+            0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)),
+            -1 / 3 + t2 / 30 - t2 ** 2 / 840 + t2 ** 3 / 45360,
+            -1 / 12 + t2 / 180 - t2 ** 2 / 6720 + t2 ** 3 / 453600)
+
+
+def _closed_coefficients(t, t2, sin, cos):
+    """``a, b, a', b'`` in closed form, with ``sin``, ``cos`` from ``math`` or numpy."""
+    sn, cs, omc = sin(t), cos(t), 2.0 * sin(t / 2) ** 2      # omc: 1 - cos without cancellation
+    return sn / t, omc / t2, (t * cs - sn) / (t2 * t), (t * sn - 2 * omc) / (t2 * t2)
+
+
+def _jacobian_coefficients(th2):
+    """``a, b, a', b'`` of the derivative of Rodrigues' formula, as functions of theta^2."""
+    if np.ndim(th2) == 0:
+        # One rotation (the single-view calibration's inner loop): scalar
+        # maths is far cheaper than a dozen array operations on 0-d arrays.
+        t2 = float(th2)
+        if t2 < _SERIES_THETA ** 2:
+            return _series_coefficients(t2)
+        return _closed_coefficients(math.sqrt(t2), t2, math.sin, math.cos)
+    small = th2 < _SERIES_THETA ** 2
+    big2 = np.where(small, 1.0, th2)     # keeps the closed forms finite where they are not used
+    closed = _closed_coefficients(np.sqrt(big2), big2, np.sin, np.cos)
+    return tuple(np.where(small, a, b) for a, b in zip(_series_coefficients(th2), closed))
+
+
+def _rodrigues_jacobian(r):
+    """``d R / d r`` of validated (..., 3) vectors, (..., 3, 3, 3) with the derivative index last.
+
+    The formula is in the Notes of :func:`rotvec_to_matrix`; it is built with
+    the derivative index first (one 3 x 3 matrix per ``r_i``) and returned as
+    a view with that axis moved last.
+    """
+    th2 = np.einsum("...i,...i->...", r, r)
+    a, b, ap, bp = (np.asarray(c)[..., None, None] for c in _jacobian_coefficients(th2))
+    K = np.einsum("ijk,...i->...jk", _G, r)
+    K2 = K @ K
+    Kx = K[..., None, :, :]
+    GKKG = _G @ Kx + Kx @ _G                                  # G_i K + K G_i
+    ri = r[..., None]
+    dR = (a[..., None] * _G + b[..., None] * GKKG
+          + (ap * ri)[..., None] * Kx + (bp * ri)[..., None] * K2[..., None, :, :])
+    return np.moveaxis(dR, -3, -1)
 
 
 def _rotation_error(R9):

@@ -9,20 +9,17 @@ the Cramer-Rao bound checked by Monte Carlo.
 from __future__ import annotations
 
 import dataclasses
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import io as scipy_io
 
-from camcourse import DegenerateConfigurationError
+from camcourse import DegenerateConfigurationError, features, imaging, targets
 from camcourse.calibration import (
     CalibrationResult,
     ConvergenceError,
     MultiViewResult,
-    _rodrigues_with_derivative,
     _unpack,
     calibrate,
     calibrate_views,
@@ -35,8 +32,6 @@ from camcourse.calibration import (
 )
 from camcourse.camera import Camera
 from camcourse.rotation import matrix_to_rotvec, nearest_rotation, rotvec_to_matrix
-
-cv2 = pytest.importorskip("cv2")
 
 # --------------------------------------------------------------------------
 # Synthetic data
@@ -103,55 +98,8 @@ def rotation_angle_between(ra, rb):
 
 
 # --------------------------------------------------------------------------
-# Derivative of Rodrigues' formula and the projection Jacobian
+# The projection Jacobian (the derivative of Rodrigues' formula: test_rotation.py)
 # --------------------------------------------------------------------------
-
-AXES = [np.array(a, float) / np.linalg.norm(a)
-        for a in ([1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 2, 3], [-2, 1, 0.5])]
-ANGLES = [0.0, 1e-10, 1e-6, 1e-3, 1e-2 * (1 - 1e-9), 1e-2 * (1 + 1e-9), 0.3, 1.5, np.pi - 1e-4, np.pi, 3.5]
-
-
-def _fd_rotation(r, h=1e-6):
-    return np.array([(rotvec_to_matrix(r + h * e) - rotvec_to_matrix(r - h * e)) / (2 * h)
-                     for e in np.eye(3)])
-
-
-@pytest.mark.parametrize("axis", AXES, ids=lambda a: np.array2string(a, precision=2))
-@pytest.mark.parametrize("theta", ANGLES)
-def test_rodrigues_derivative_matches_finite_differences(axis, theta):
-    r = theta * axis
-    R, dR = _rodrigues_with_derivative(r)
-    np.testing.assert_allclose(R, rotvec_to_matrix(r), atol=1e-15, err_msg=f"theta={theta}")
-    np.testing.assert_allclose(dR, _fd_rotation(r), atol=2e-9, err_msg=f"axis={axis}, theta={theta}")
-
-
-def test_rodrigues_derivative_at_zero_is_the_generators():
-    _, dR = _rodrigues_with_derivative(np.zeros(3))
-    v = np.array([0.3, -1.0, 2.0])
-    for i, e in enumerate(np.eye(3)):
-        np.testing.assert_allclose(dR[i] @ v, np.cross(e, v), atol=0)
-
-
-def test_rodrigues_derivative_continuous_across_series_switch():
-    u = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
-    _, below = _rodrigues_with_derivative(1e-2 * (1 - 1e-12) * u)
-    _, above = _rodrigues_with_derivative(1e-2 * (1 + 1e-12) * u)
-    np.testing.assert_allclose(below, above, atol=1e-15)
-
-
-def test_rodrigues_derivative_broadcasts():
-    r = np.random.default_rng(0).normal(size=(4, 5, 3))
-    R, dR = _rodrigues_with_derivative(r)
-    assert R.shape == (4, 5, 3, 3) and dR.shape == (4, 5, 3, 3, 3)
-    np.testing.assert_allclose(dR[2, 3], _fd_rotation(r[2, 3]), atol=2e-9)
-
-
-@settings(max_examples=40, deadline=None)
-@given(st.lists(st.floats(-3.5, 3.5), min_size=3, max_size=3))
-def test_rodrigues_derivative_property(r):
-    r = np.array(r)
-    np.testing.assert_allclose(_rodrigues_with_derivative(r)[1], _fd_rotation(r), atol=5e-9)
-
 
 def _fd_projection(camera, W, h_rel=1e-7):
     p = camera.to_vector()
@@ -445,7 +393,10 @@ def test_monte_carlo_std_matches_prediction():
     assert np.all(np.abs(bias) < 0.35), bias      # unbiased to within 5 standard errors
 
 
+@pytest.mark.cv2
 def test_calibrate_agrees_with_opencv_single_3d_view():
+    import cv2
+
     rng = np.random.default_rng(11)
     xi = TRUTH.project(W3) + rng.normal(0, 0.3, (432, 2))
     ours = calibrate(W3, xi)
@@ -479,7 +430,10 @@ def test_calibrate_views_noise_free_planar():
     assert res.rms < 1e-8 and res.per_view_rms.shape == (5,)
 
 
+@pytest.mark.cv2
 def test_calibrate_views_noisy_vs_truth_and_opencv():
+    import cv2
+
     rng = np.random.default_rng(3)
     W, cams = planar_views(20, rng)
     xis = [c.project(W) + rng.normal(0, 0.2, (len(W), 2)) for c in cams]
@@ -577,23 +531,17 @@ def test_calibrate_views_degenerate_and_bad_input():
 # --------------------------------------------------------------------------
 
 
-def _data_dir():
-    env = os.environ.get("CAMCOURSE_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-
-
-def _zhang():
-    d = _data_dir() / "zhang"
-    if not (d / "Model.txt").exists():
-        pytest.skip(f"Zhang's data not found in {d} (set CAMCOURSE_DATA)")
+def _zhang(data_dir):
+    d = data_dir / "zhang"
     model = np.loadtxt(d / "Model.txt").reshape(-1, 2)
     W = np.c_[model, np.zeros(len(model))]
     xis = [np.loadtxt(d / f"data{i}.txt").reshape(-1, 2) for i in range(1, 6)]
     return W, xis, d
 
 
-def test_zhang_real_data_matches_published_result():
-    W, xis, d = _zhang()
+@pytest.mark.data
+def test_zhang_real_data_matches_published_result(data_dir):
+    W, xis, d = _zhang(data_dir)
     vals = np.array((d / "Calibration-result-zhang-withdistortion.txt").read_text().split(), float)
     alpha, gamma, beta, u0, v0, k1, k2 = vals[:7]
     res = calibrate_views(W, xis)
@@ -611,8 +559,12 @@ def test_zhang_real_data_matches_published_result():
         np.testing.assert_allclose(-cam.R @ cam.t, tz, atol=0.02 * np.linalg.norm(tz))
 
 
-def test_zhang_real_data_matches_opencv():
-    W, xis, _ = _zhang()
+@pytest.mark.data
+@pytest.mark.cv2
+def test_zhang_real_data_matches_opencv(data_dir):
+    import cv2
+
+    W, xis, _ = _zhang(data_dir)
     res = calibrate_views(W, xis)
     flags = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-15)
@@ -624,12 +576,12 @@ def test_zhang_real_data_matches_opencv():
     assert np.abs(diff).max() < 1e-3, diff
 
 
-def test_heikkila_real_3d_target_matches_opencv():
-    path = _data_dir() / "heikkila_3d" / "cademo.mat"
-    if not path.exists():
-        pytest.skip(f"Heikkila's data not found at {path}")
-    scipy_io = pytest.importorskip("scipy.io")
-    data = scipy_io.loadmat(path)["data3d"]
+@pytest.mark.data
+@pytest.mark.cv2
+def test_heikkila_real_3d_target_matches_opencv(data_dir):
+    import cv2
+
+    data = scipy_io.loadmat(data_dir / "heikkila_3d" / "cademo.mat")["data3d"]
     W, xi = data[:, :3], data[:, 3:5]
     ours = calibrate(W, xi)
     flags = cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
@@ -648,7 +600,6 @@ def test_heikkila_real_3d_target_matches_opencv():
 
 
 def test_calibrate_on_two_plane_target_from_targets_module():
-    targets = pytest.importorskip("camcourse.targets")
     W = targets.two_plane_target((9, 6), square=1.0)
     centre = np.array([14.0, 2.5, -14.0])             # inside the fold: x > 0, z < 0
     R = look_at(centre, [4.0, 2.5, -4.0], roll=0.05)
@@ -661,12 +612,6 @@ def test_calibrate_on_two_plane_target_from_targets_module():
 
 def test_end_to_end_photographs_to_intrinsics():
     """Render checkerboard photographs with a known camera, detect corners, calibrate."""
-    imaging = pytest.importorskip("camcourse.imaging")
-    features = pytest.importorskip("camcourse.features")
-    targets = pytest.importorskip("camcourse.targets")
-    if not all(hasattr(m, n) for m, n in ((imaging, "render_checkerboard"), (imaging, "look_at"),
-                                         (features, "find_checkerboard_corners"))):
-        pytest.skip("imaging.render_checkerboard / features.find_checkerboard_corners not available")
     W = targets.checkerboard((9, 6), 1.0)
     rng = np.random.default_rng(1)
     cams, xis = [], []
@@ -781,7 +726,10 @@ def test_projection_jacobian_opencv5_matches_finite_differences():
     np.testing.assert_allclose(J0[..., :12], projection_jacobian(TRUTH, W3), rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.cv2
 def test_calibrate_views_opencv5_matches_cv2_calibrate_camera():
+    import cv2
+
     rng = np.random.default_rng(21)
     W, cams = planar_views(15, rng, k=K5)
     xis = [c.project(W) + rng.normal(0, 0.2, (len(W), 2)) for c in cams]
@@ -803,7 +751,10 @@ def test_calibrate_views_opencv5_matches_cv2_calibrate_camera():
     assert np.all(np.abs(ours - truth) < 4.5 * res.std)
 
 
+@pytest.mark.cv2
 def test_calibrate_views_opencv5_fix_k3_and_radial_data():
+    import cv2
+
     rng = np.random.default_rng(22)
     W, cams = planar_views(10, rng)
     xis = [c.project(W) + rng.normal(0, 0.1, (len(W), 2)) for c in cams]
@@ -842,7 +793,10 @@ def test_calibrate_views_model_errors(kwargs, match):
         calibrate_views(W, [c.project(W) for c in cams], **kwargs)
 
 
+@pytest.mark.cv2
 def test_calibrate_views_partial_boards_cut_by_the_frame():
+    import cv2
+
     # Views that move the board partly out of a 640 x 480 frame: each keeps the corners it sees,
     # as find_checkerboard_corners(..., partial=True) returns them (W[index], xi).
     rng = np.random.default_rng(25)

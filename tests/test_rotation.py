@@ -8,7 +8,6 @@ between two rotations are measured by scipy (``(A^-1 B).magnitude()``), not by
 the code under test.
 """
 
-import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -90,7 +89,10 @@ def test_rotvec_to_matrix_matches_scipy_on_random_vectors():
     np.testing.assert_allclose(rotvec_to_matrix(r), Rotation.from_rotvec(r).as_matrix(), rtol=0, atol=2e-15)
 
 
+@pytest.mark.cv2
 def test_rotvec_to_matrix_matches_cv2_rodrigues():
+    import cv2
+
     rng = np.random.default_rng(2)
     r = rng.normal(size=(300, 3))
     r *= (rng.uniform(1e-3, PI, 300) / np.linalg.norm(r, axis=1))[:, None]
@@ -160,16 +162,27 @@ def test_batch_larger_than_one_block():
 
 # ------------------------------------------------------------------ the inverse
 
-def test_matrix_to_rotvec_matches_scipy_and_cv2_in_the_open_ball():
+def _open_ball_rotations():
     rng = np.random.default_rng(5)
     r = rng.normal(size=(500, 3))
     r *= (rng.uniform(0.01, PI - 0.01, 500) / np.linalg.norm(r, axis=1))[:, None]
-    R = Rotation.from_rotvec(r).as_matrix()   # matrices built by scipy, not by us
+    return r, Rotation.from_rotvec(r).as_matrix()   # matrices built by scipy, not by us
+
+
+def test_matrix_to_rotvec_matches_scipy_in_the_open_ball():
+    r, R = _open_ball_rotations()
     ours = matrix_to_rotvec(R)
     np.testing.assert_allclose(ours, Rotation.from_matrix(R).as_rotvec(), rtol=0, atol=1e-14)
     np.testing.assert_allclose(ours, r, rtol=0, atol=1e-14)
+
+
+@pytest.mark.cv2
+def test_matrix_to_rotvec_matches_cv2_in_the_open_ball():
+    import cv2
+
+    _, R = _open_ball_rotations()
     cv = np.stack([cv2.Rodrigues(M)[0].ravel() for M in R[:200]])
-    np.testing.assert_allclose(ours[:200], cv, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(matrix_to_rotvec(R[:200]), cv, rtol=0, atol=1e-12)
 
 
 @FAST
@@ -457,3 +470,84 @@ def test_vectors_whose_squared_length_overflows_are_rejected_not_nan(func):
     with pytest.raises(ValueError, match=r"^r must have length below 1e154 .*magnitude 1e\+160"):
         func(r)
     assert np.all(np.isfinite(func(np.array([1e150, 0.0, 0.0]))))   # long but representable
+
+
+# ------------------------------------------------ the derivative of Rodrigues' formula
+
+DERIV_AXES = [np.array(a, float) / np.linalg.norm(a)
+              for a in ([1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 2, 3], [-2, 1, 0.5])]
+# Across the switch to the Taylor series at 1e-2, near and at pi, and past it.
+DERIV_ANGLES = [0.0, 1e-10, 1e-6, 1e-3, 1e-2 * (1 - 1e-9), 1e-2 * (1 + 1e-9), 0.3, 1.5, PI - 1e-4, PI, 3.5]
+
+
+def _fd_rotation(r, h=1e-6):
+    """Central differences of rotvec_to_matrix, (3, 3, 3) with the derivative index last."""
+    return np.stack([(rotvec_to_matrix(r + h * e) - rotvec_to_matrix(r - h * e)) / (2 * h)
+                     for e in np.eye(3)], axis=-1)
+
+
+def _gallego_yezzi(r):
+    """dR/dr_i = (r_i r_x + (r x (I - R) e_i)_x) R / |r|^2 (Gallego and Yezzi, 2015), r != 0.
+
+    A different closed form from the one the library uses (no trigonometric
+    coefficients at all, only R itself), so an independent check away from 0.
+    """
+    R = Rotation.from_rotvec(r).as_matrix()
+    K = skew(r)
+    cols = [(r[i] * K + skew(np.cross(r, (np.eye(3) - R)[:, i]))) @ R / (r @ r) for i in range(3)]
+    return np.stack(cols, axis=-1)
+
+
+@pytest.mark.parametrize("axis", DERIV_AXES, ids=lambda a: np.array2string(a, precision=2))
+@pytest.mark.parametrize("theta", DERIV_ANGLES)
+def test_rodrigues_derivative_matches_finite_differences(axis, theta):
+    r = theta * axis
+    R, dR = rotvec_to_matrix(r, return_jacobian=True)
+    np.testing.assert_array_equal(R, rotvec_to_matrix(r))      # one formula for R, with or without dR
+    np.testing.assert_allclose(dR, _fd_rotation(r), atol=2e-9, err_msg=f"axis={axis}, theta={theta}")
+
+
+@pytest.mark.parametrize("axis", DERIV_AXES, ids=lambda a: np.array2string(a, precision=2))
+@pytest.mark.parametrize("theta", [1e-3, 0.3, 1.5, PI - 1e-4, 3.5])
+def test_rodrigues_derivative_matches_gallego_yezzi_formula(axis, theta):
+    r = theta * axis
+    np.testing.assert_allclose(rotvec_to_matrix(r, return_jacobian=True)[1], _gallego_yezzi(r), atol=1e-13)
+
+
+def test_rodrigues_derivative_at_zero_is_the_generators():
+    _, dR = rotvec_to_matrix(np.zeros(3), return_jacobian=True)
+    v = np.array([0.3, -1.0, 2.0])
+    for i, e in enumerate(np.eye(3)):
+        np.testing.assert_allclose(dR[..., i] @ v, np.cross(e, v), atol=0)
+
+
+def test_rodrigues_derivative_continuous_across_series_switch():
+    u = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
+    _, below = rotvec_to_matrix(1e-2 * (1 - 1e-12) * u, return_jacobian=True)
+    _, above = rotvec_to_matrix(1e-2 * (1 + 1e-12) * u, return_jacobian=True)
+    np.testing.assert_allclose(below, above, atol=1e-15)
+
+
+def test_rodrigues_derivative_broadcasts_and_batch_equals_one_by_one():
+    r = np.random.default_rng(0).normal(size=(4, 5, 3))
+    R, dR = rotvec_to_matrix(r, return_jacobian=True)
+    assert R.shape == (4, 5, 3, 3) and dR.shape == (4, 5, 3, 3, 3)
+    np.testing.assert_allclose(dR[2, 3], _fd_rotation(r[2, 3]), atol=2e-9)
+    # The batched path (array coefficients) and the single-vector path (scalar
+    # coefficients) are two codings of the same series and closed forms.
+    small = np.r_[r.reshape(-1, 3), 1e-3 * r[0]]
+    batch = rotvec_to_matrix(small, return_jacobian=True)[1]
+    one = np.stack([rotvec_to_matrix(v, return_jacobian=True)[1] for v in small])
+    np.testing.assert_allclose(batch, one, rtol=0, atol=1e-15)
+
+
+def test_rodrigues_derivative_rejects_a_non_boolean_flag():
+    with pytest.raises(ValueError, match="return_jacobian"):
+        rotvec_to_matrix([0.1, 0.2, 0.3], return_jacobian="yes")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-3.5, 3.5), min_size=3, max_size=3))
+def test_rodrigues_derivative_property(r):
+    r = np.array(r)
+    np.testing.assert_allclose(rotvec_to_matrix(r, return_jacobian=True)[1], _fd_rotation(r), atol=5e-9)

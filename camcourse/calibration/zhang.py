@@ -1,0 +1,120 @@
+"""Zhang's closed-form initialization of a camera from views of a plane (beyond §2.2 and App. C).
+
+The notes calibrate from one view of a non-coplanar target. A printed
+checkerboard is flat, and one view of a plane determines only a homography;
+several views at different tilts determine the intrinsics in closed form
+(Zhang [1]_), and then each view's pose. :mod:`.multiview` starts its joint
+refinement from here.
+
+References
+----------
+.. [1] Z. Zhang, "A flexible new technique for camera calibration", IEEE Trans.
+   PAMI 22(11):1330-1334, 2000. doi:10.1109/34.888718.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import DegenerateConfigurationError
+from ..rotation import nearest_rotation
+from .linear import _RANK_RTOL, _smallest_singular, hartley_normalization, linear_calibration
+
+def _linear_view(W, xi, v):
+    """linear_calibration of one view, with the view named in any error."""
+    try:
+        return linear_calibration(W, xi)
+    except DegenerateConfigurationError as exc:
+        raise DegenerateConfigurationError(f"view {v}: {exc}") from None
+
+
+def _plane_frame(W):
+    """Centroid c and a rotation E whose first two rows span the plane of W."""
+    c = W.mean(axis=0)
+    _, U = np.linalg.eigh((W - c).T @ (W - c))
+    E = np.array([U[:, 2], U[:, 1], np.cross(U[:, 2], U[:, 1])])
+    return c, E
+
+
+def _homography(uv, xi, name):
+    """Normalized DLT for ``xi ~ H [uv; 1]``: 2N x 9 system, smallest singular vector."""
+    if uv.shape[0] < 4:
+        raise DegenerateConfigurationError(
+            f"{name}: a planar view needs at least 4 points, got {uv.shape[0]}")
+    try:
+        un, Tu = hartley_normalization(uv)
+    except DegenerateConfigurationError:
+        raise DegenerateConfigurationError(
+            f"{name}: its target points (W_views) all coincide; they cannot determine a homography") from None
+    try:
+        xn, Tx = hartley_normalization(xi)
+    except DegenerateConfigurationError:
+        raise DegenerateConfigurationError(
+            f"{name}: its pixel points (xi_views) all coincide; they cannot determine a homography") from None
+    N = uv.shape[0]
+    w = np.concatenate([un, np.ones((N, 1))], axis=1)
+    L = np.zeros((N, 2, 9))
+    L[:, 0, 0:3] = w
+    L[:, 1, 3:6] = w
+    L[:, :, 6:9] = -xn[:, :, None] * w[:, None, :]
+    sing, Vt = _smallest_singular(L.reshape(2 * N, 9))
+    if sing[-2] <= _RANK_RTOL * sing[0]:
+        raise DegenerateConfigurationError(
+            f"{name}: the homography is not determined (the target points are collinear)")
+    return np.linalg.solve(Tx, Vt[-1].reshape(3, 3) @ Tu)
+
+
+def _zhang_intrinsics(Hs, xi_all):
+    """Zhang's closed form for K (zero skew) from plane homographies.
+
+    Each homography ``H = lambda K [r1 r2 T]`` gives two linear equations in
+    ``B = K^-T K^-1`` because ``r1`` and ``r2`` are orthonormal:
+    ``h1^T B h2 = 0`` and ``h1^T B h1 = h2^T B h2``. With zero skew
+    ``B12 = 0`` and ``b = (B11, B22, B13, B23, B33)`` is the null vector of
+    the stacked equations; K follows in closed form.
+    """
+    # Pixels of order 1000 make the products h_i h_j span six orders of
+    # magnitude; a similarity on the pixels (which keeps K zero-skew upper
+    # triangular) conditions the system, and is undone on K.
+    _, Nx = hartley_normalization(xi_all)
+    rows = []
+    for H in Hs:
+        Hn = Nx @ H
+        Hn = Hn / np.linalg.norm(Hn)
+
+        def v(i, j):
+            hi, hj = Hn[:, i], Hn[:, j]
+            return np.array([hi[0] * hj[0], hi[1] * hj[1], hi[2] * hj[0] + hi[0] * hj[2],
+                             hi[2] * hj[1] + hi[1] * hj[2], hi[2] * hj[2]])
+        rows += [v(0, 1), v(0, 0) - v(1, 1)]
+    _, sing, Vt = np.linalg.svd(np.array(rows))
+    if sing[-2] <= 1e-9 * sing[0]:
+        raise DegenerateConfigurationError(
+            "the planar views do not determine the intrinsics (their planes are parallel or the "
+            "views are too few); tilt the target differently in each view")
+    b = Vt[-1]
+    if b[0] < 0:
+        b = -b
+    B11, B22, B13, B23, B33 = b
+    cx, cy = -B13 / B11, -B23 / B22
+    lam = B33 - B13 ** 2 / B11 - B23 ** 2 / B22
+    if not (B11 > 0 and B22 > 0 and lam > 0):
+        raise DegenerateConfigurationError(
+            "Zhang's closed form gives no real focal lengths: the homographies are not consistent "
+            "with a zero-skew camera (check the correspondences, or add views at more varied tilts: "
+            "nearly parallel target planes leave the intrinsics undetermined)")
+    Kn = np.array([[np.sqrt(lam / B11), 0, cx], [0, np.sqrt(lam / B22), cy], [0, 0, 1.0]])
+    K = np.linalg.solve(Nx, Kn)
+    return K / K[2, 2]
+
+
+def _extrinsics_from_homography(H, K, c, E):
+    """R, t of a view from ``H = lambda K [r1 r2 T]`` in the plane frame (c, E)."""
+    M = np.linalg.solve(K, H)
+    lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
+    r1, r2, T = lam * M[:, 0], lam * M[:, 1], lam * M[:, 2]
+    if T[2] < 0:        # H is known only up to sign: the target must be in front
+        r1, r2, T = -r1, -r2, -T
+    Rp = nearest_rotation(np.column_stack([r1, r2, np.cross(r1, r2)]))
+    R = Rp @ E          # X = Rp E (W - c) + T = R (W - t)
+    return R, c - R.T @ T
