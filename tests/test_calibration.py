@@ -9,6 +9,7 @@ the Cramer-Rao bound checked by Monte Carlo.
 from __future__ import annotations
 
 import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -339,7 +340,7 @@ def test_calibrate_errors():
         calibrate(W3, xi, initial=behind)
     with pytest.raises(ValueError, match="initial must be a camcourse.camera.Camera, got ndarray"):
         calibrate(W3, xi, initial=TRUTH.to_vector())
-    with pytest.raises(ValueError, match="max_iterations must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="max_iterations must be an integer >= 1, got 0"):
         calibrate(W3, xi, max_iterations=0)
     with pytest.raises(ValueError, match="ftol must be > 0"):
         calibrate(W3, xi, ftol=-1.0)

@@ -32,7 +32,13 @@ from __future__ import annotations
 
 from .._validate import DegenerateConfigurationError
 from ._lm import _ArrowNormal, _DenseNormal, _levenberg_marquardt  # noqa: F401  (used by the exercise checks)
-from .linear import _unpack, dlt_matrix, hartley_normalization, linear_calibration, unpack_q  # noqa: F401
+from .linear import (  # noqa: F401
+    _unpack,
+    dlt_matrix,
+    hartley_normalization,
+    linear_calibration,
+    unpack_q,
+)
 from .model import _project_jac, projection_jacobian, reprojection_error  # noqa: F401
 from .multiview import calibrate_views
 from .nonlinear import calibrate

@@ -1,17 +1,18 @@
 """Argument checks shared by the calibration routines of §2.2 and App. C.
 
-Thin wrappers around :mod:`camcourse._validate` for the arguments only the
-calibration code takes: correspondences ``(W, xi)``, iteration counts,
-tolerances, flags and the distortion model's name.
+The arguments only the calibration code takes: correspondences ``(W, xi)``,
+the distortion model's name, and the solver's options (iteration count,
+tolerances, flags), each checked with the helpers of :mod:`camcourse._validate`.
 """
 
 from __future__ import annotations
 
-import numbers
+from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_camera, as_finite_scalar, as_points
+from .._validate import as_bool, as_int_at_least, as_points, as_positive_scalar
+
 
 def _check_pair(W, xi, wname="W", xname="xi"):
     W = as_points(W, wname, 3, batch=False)
@@ -20,23 +21,6 @@ def _check_pair(W, xi, wname="W", xname="xi"):
         raise ValueError(f"{wname} and {xname} must have the same number of points, "
                          f"got {W.shape[0]} and {xi.shape[0]}")
     return W, xi
-
-
-def _check_camera(camera, name):
-    return as_camera(camera, name)
-
-
-def _check_iterations(n):
-    if isinstance(n, bool) or not isinstance(n, (numbers.Integral, np.integer)) or n < 1:
-        raise ValueError(f"max_iterations must be a positive integer, got {n!r}")
-    return int(n)
-
-
-def _check_flag(v, name):
-    # A string such as "no" or None would otherwise be taken by its truth value.
-    if not isinstance(v, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {v!r}")
-    return bool(v)
 
 
 _MODEL_SIZES = {"radial": 2, "opencv5": 5}
@@ -57,9 +41,24 @@ def _resize_k(k, nk):
     return out
 
 
-def _check_tol(v, name):
-    v = as_finite_scalar(v, name)
-    if not v > 0:
-        raise ValueError(f"{name} must be > 0, got {v:g}")
-    return v
+@dataclass(frozen=True)
+class _FitOptions:
+    """The checked options of :func:`calibrate` and :func:`calibrate_views`."""
 
+    max_iterations: int
+    ftol: float
+    xtol: float
+    gtol: float
+    strict: bool
+    distortion: bool
+    model: str
+    nk: int             # number of distortion coefficients of the model
+
+
+def _fit_options(max_iterations, ftol, xtol, gtol, strict, distortion, model):
+    """Check the options common to both fits; a ValueError names the bad one."""
+    max_iterations = as_int_at_least(max_iterations, 1, "max_iterations")
+    distortion = as_bool(distortion, "distortion")
+    nk = _check_model(model)
+    ftol, xtol, gtol = (as_positive_scalar(v, n) for v, n in ((ftol, "ftol"), (xtol, "xtol"), (gtol, "gtol")))
+    return _FitOptions(max_iterations, ftol, xtol, gtol, as_bool(strict, "strict"), distortion, model, nk)

@@ -15,6 +15,8 @@ References
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 # An rms reprojection error this small (pixels) is an exact fit up to rounding.
@@ -131,6 +133,37 @@ def _step_stop(A, g, F, xtol, floor):
                    f"residual-Jacobian cosine {cosine:.2g}), e.g. on the constraint s > 0")
 
 
+@dataclass(frozen=True)
+class LMResult:
+    """Where :func:`_levenberg_marquardt` stopped.
+
+    Attributes
+    ----------
+    p : ndarray
+        The parameters.
+    e : ndarray
+        The residuals at ``p``.
+    A : _DenseNormal or _ArrowNormal
+        The normal matrix ``J^T J`` at ``p``.
+    history : ndarray
+        ``|e|^2 / n_points`` at the start and after each accepted step.
+    iterations : int
+        Linear solves taken.
+    converged : bool
+        Whether a convergence test was met.
+    message : str
+        Which test stopped the iteration.
+    """
+
+    p: np.ndarray
+    e: np.ndarray
+    A: object
+    history: np.ndarray
+    iterations: int
+    converged: bool
+    message: str
+
+
 def _levenberg_marquardt(evaluate, p0, n_points, max_iterations, ftol, xtol, gtol):
     """Minimize |e(p)|^2 by Levenberg-Marquardt with Marquardt's diagonal scaling.
 
@@ -138,7 +171,7 @@ def _levenberg_marquardt(evaluate, p0, n_points, max_iterations, ftol, xtol, gto
     ``A`` the normal matrix ``J^T J`` (a :class:`_DenseNormal` or
     :class:`_ArrowNormal`) and ``g = J^T e`` (jac True), or None where the
     model is undefined (a point behind the camera, a negative scale): such
-    a step is rejected.
+    a step is rejected. Returns an :class:`LMResult`.
 
     Each iteration solves ``(A + lam diag(A)) delta = -g`` (in the scaled
     variables ``z = sqrt(diag A) delta``, which makes the step independent
@@ -214,4 +247,4 @@ def _levenberg_marquardt(evaluate, p0, n_points, max_iterations, ftol, xtol, gto
                 break
             lam *= nu
             nu *= 2.0
-    return p, e, A, np.array(history), iterations, converged, message
+    return LMResult(p, e, A, np.array(history), iterations, converged, message)

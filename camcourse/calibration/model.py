@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_points
+from .._validate import as_camera, as_points
 from ..distortion import _distort5_jac
 from ..rotation import rotvec_to_matrix
-from ._checks import _check_camera, _check_pair
+from ._checks import _check_pair
 
 __all__ = ["projection_jacobian", "reprojection_error"]
 
@@ -142,7 +142,7 @@ def projection_jacobian(camera, W):
     ((1, 2, 12), array([[1. , 0. , 0.2, 0. ],
            [0. , 1. , 0. , 0.1]]))
     """
-    _check_camera(camera, "camera")
+    as_camera(camera, "camera")
     W = as_points(W, "W", 3, batch=False)
     R, dR = rotvec_to_matrix(camera.rotvec, return_jacobian=True)
     _, X3, J = _project_jac(W[None], R[None], dR[None], camera.t[None], camera.pi, camera.s, camera.k)
@@ -179,7 +179,7 @@ def reprojection_error(camera, W, xi):
     >>> reprojection_error(cam, W, cam.project(W) + [[3.0, 4.0], [0, 0]])  # (25 + 0) / 2
     12.5
     """
-    _check_camera(camera, "camera")
+    as_camera(camera, "camera")
     W, xi = _check_pair(W, xi)
     if W.shape[0] == 0:
         raise ValueError("W must have shape (N, 3) with N >= 1, got (0, 3)")

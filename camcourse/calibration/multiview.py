@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import DegenerateConfigurationError, as_points
+from .._validate import DegenerateConfigurationError, as_bool, as_points
 from ..camera import Camera
 from ..rotation import canonical_rotvec, rotvec_to_matrix
-from ._checks import _check_camera, _check_flag, _check_iterations, _check_model, _check_tol, _resize_k
+from ._checks import _fit_options, _resize_k
 from ._lm import _ArrowNormal, _levenberg_marquardt
-from .linear import _is_planar
 from .model import _project_jac
 from .results import ConvergenceError, MultiViewResult, _frozen
-from .uncertainty import _sigma2, _singular_at_optimum
-from .zhang import _extrinsics_from_homography, _homography, _linear_view, _plane_frame, _zhang_intrinsics
+from .uncertainty import _covariance, _sigma2
+from .zhang import _initial_views
 
 __all__ = ["calibrate_views"]
 
@@ -143,146 +142,100 @@ def calibrate_views(W_views, xi_views, initial=None, distortion=True, max_iterat
     (array([800., 800.]), array([320., 240.]), 0.0)
     """
     W_list, xi_list = _as_views(W_views, xi_views)
-    max_iterations = _check_iterations(max_iterations)
-    distortion = _check_flag(distortion, "distortion")
-    nk = _check_model(model)
-    fix_k3 = _check_flag(fix_k3, "fix_k3")
-    if fix_k3 and nk != 5:
+    opts = _fit_options(max_iterations, ftol, xtol, gtol, strict, distortion, model)
+    if as_bool(fix_k3, "fix_k3") and opts.nk != 5:
         raise ValueError("fix_k3 applies to model='opencv5' only (the radial model has no k3)")
-    ftol, xtol, gtol = (_check_tol(v, n) for v, n in ((ftol, "ftol"), (xtol, "xtol"), (gtol, "gtol")))
-    V = len(W_list)
-    planar = [_is_planar(w) for w in W_list]
+    problem = _Views(W_list, xi_list, _initial_views(W_list, xi_list, initial), opts, fix_k3)
+    fit = _levenberg_marquardt(problem.evaluate, problem.p0, problem.M, opts.max_iterations,
+                               opts.ftol, opts.xtol, opts.gtol)
+    if not fit.converged and opts.strict:
+        raise ConvergenceError(f"calibrate_views: {fit.message} (mean squared error went from "
+                               f"{fit.history[0]:.6g} to {fit.history[-1]:.6g} px^2)")
+    return _views_result(problem, fit, opts)
 
-    starts = None
-    if initial is not None:
-        if isinstance(initial, Camera):
-            pi0, s0, k0 = initial.pi, initial.s, initial.k
-        elif isinstance(initial, (list, tuple)):
-            if len(initial) != V:
-                raise ValueError(f"initial must have one Camera per view ({V}), got {len(initial)}")
-            starts = [_check_camera(c, f"initial[{v}]") for v, c in enumerate(initial)]
-            pi0, s0, k0 = starts[0].pi, starts[0].s, starts[0].k
-        else:
-            raise ValueError("initial must be None, a Camera or a sequence of Cameras, "
-                             f"got {type(initial).__name__}")
-        K = np.array([[s0[0], 0, pi0[0]], [0, s0[1], pi0[1]], [0, 0, 1.0]])
-    else:
-        k0 = np.zeros(2)
-    homographies, linear = {}, {}
-    for v in range(V if starts is None else 0):
-        if planar[v]:
-            c, E = _plane_frame(W_list[v])
-            uv = (W_list[v] - c) @ E[:2].T
-            homographies[v] = (_homography(uv, xi_list[v], f"view {v}"), c, E)
-    if initial is None:
-        if len(homographies) >= 2:
-            K = _zhang_intrinsics([h[0] for h in homographies.values()],
-                                  np.concatenate([xi_list[v] for v in homographies]))
-        elif len(homographies) < V:
-            for v in range(V):
-                if not planar[v]:
-                    linear[v] = _linear_view(W_list[v], xi_list[v], v)
-            K = np.median(np.stack([c.K for c in linear.values()]), axis=0)
-        else:
-            raise DegenerateConfigurationError(
-                "one view of a planar target cannot determine the intrinsics; give at least two "
-                "views (three or more recommended) at different tilts, or a non-coplanar target")
-    if starts is None:
-        starts = []
+
+class _Views:
+    """Several views packed for the solver: ``p = [pi, s, free k, (r, t) per view]`` and ``evaluate``.
+
+    Views are padded to a common length so that the model runs on (V, n)
+    arrays; padded rows get zero residual and zero Jacobian.
+    """
+
+    def __init__(self, W_list, xi_list, initial_views, opts, fix_k3):
+        pi0, s0, k0, starts = initial_views
+        self.V = V = len(W_list)
+        self.counts = np.array([w.shape[0] for w in W_list])
+        n = int(self.counts.max())
+        self.mask = np.arange(n)[None, :] < self.counts[:, None]
+        self.Wp = np.empty((V, n, 3))
+        self.xip = np.zeros((V, n, 2))
         for v in range(V):
-            if planar[v]:
-                R, t = _extrinsics_from_homography(homographies[v][0], K, *homographies[v][1:])
-                starts.append(Camera.from_matrix(R, t, K[:2, 2], (K[0, 0], K[1, 1])))
-            else:
-                if v not in linear:
-                    linear[v] = _linear_view(W_list[v], xi_list[v], v)
-                starts.append(linear[v])
-    for v, cam in enumerate(starts):
-        behind = int(np.count_nonzero(~cam.in_front(W_list[v])))
-        if behind and isinstance(initial, (list, tuple)):
-            raise ValueError(f"initial: view {v} has {behind} of {W_list[v].shape[0]} points behind its "
-                             "starting camera (X3 <= 0)")
-        if behind:
-            raise DegenerateConfigurationError(
-                f"the initialization places {behind} of {W_list[v].shape[0]} points of view {v} behind "
-                "the camera; the correspondences of that view are probably wrong")
+            self.Wp[v] = W_list[v][0]
+            self.Wp[v, :self.counts[v]] = W_list[v]
+            self.xip[v, :self.counts[v]] = xi_list[v]
+        self.M = int(self.counts.sum())
+        self.k_init = _resize_k(k0, opts.nk) if opts.distortion else np.zeros(opts.nk)
+        nfree = (4 if fix_k3 else opts.nk) if opts.distortion else 0
+        self.kfree = np.arange(nfree).astype(int)
+        self.ni = 4 + self.kfree.size
+        # Columns of the projection Jacobian for the free intrinsics: pi, s, then k in the order of k.
+        self.icols = np.r_[6:10, 10 + self.kfree]
+        self.p0 = np.concatenate([pi0, s0, self.k_init[self.kfree],
+                                  np.concatenate([np.r_[c.rotvec, c.t] for c in starts])])
+        self.maskf = self.mask[..., None].astype(float)
 
-    # Pad views to a common length so the model runs as (V, n) arrays;
-    # padded rows get zero residual and zero Jacobian.
-    counts = np.array([w.shape[0] for w in W_list])
-    n = int(counts.max())
-    mask = np.arange(n)[None, :] < counts[:, None]
-    Wp = np.empty((V, n, 3))
-    xip = np.zeros((V, n, 2))
-    for v in range(V):
-        Wp[v] = W_list[v][0]
-        Wp[v, :counts[v]] = W_list[v]
-        xip[v, :counts[v]] = xi_list[v]
-    M = int(counts.sum())
-    k_init = _resize_k(k0, nk) if distortion else np.zeros(nk)
-    kfree = (np.arange(4 if fix_k3 else nk) if distortion else np.arange(0)).astype(int)
-    ni = 4 + kfree.size
-    # Columns of the projection Jacobian for the free intrinsics: pi, s, then k in the order of k.
-    icols = np.r_[6:10, 10 + kfree]
-    p0 = np.concatenate([[K[0, 2], K[1, 2], K[0, 0], K[1, 1]], k_init[kfree],
-                         np.concatenate([np.r_[c.rotvec, c.t] for c in starts])])
-    n_par = p0.size
-    maskf = mask[..., None].astype(float)
+    def unpack(self, p):
+        """``pi, s, k`` and the (V, 6) extrinsics ``[r, t]`` of a parameter vector."""
+        k = self.k_init.copy()
+        k[self.kfree] = p[4:self.ni]
+        return p[0:2], p[2:4], k, p[self.ni:].reshape(self.V, 6)
 
-    def unpack(p):
-        k = k_init.copy()
-        k[kfree] = p[4:ni]
-        ext = p[ni:].reshape(V, 6)
-        return p[0:2], p[2:4], k, ext
-
-    def evaluate(p, jac):
-        pi, s, k, ext = unpack(p)
+    def evaluate(self, p, jac):
+        """Residuals, or ``(e, block-arrow J^T J, J^T e)``; None outside the model's domain."""
+        pi, s, k, ext = self.unpack(p)
         if not np.all(s > 0):
             return None
         R, dR = rotvec_to_matrix(ext[:, :3], return_jacobian=True)
-        proj, X3, J = _project_jac(Wp, R, dR, ext[:, 3:], pi, s, k, jac)
-        if not np.all(X3[mask] > 0):
+        proj, X3, J = _project_jac(self.Wp, R, dR, ext[:, 3:], pi, s, k, jac)
+        if not np.all(X3[self.mask] > 0):
             return None
-        e = (proj - xip) * maskf
+        e = (proj - self.xip) * self.maskf
         if not jac:
             return e.ravel()
-        J *= maskf[..., None]
-        Ji = J[..., icols].reshape(V, 2 * n, ni)
-        Je = J[..., 0:6].reshape(V, 2 * n, 6)
-        ev = e.reshape(V, 2 * n, 1)
+        J *= self.maskf[..., None]
+        V, n2 = self.V, 2 * self.Wp.shape[1]
+        Ji = J[..., self.icols].reshape(V, n2, self.ni)
+        Je = J[..., 0:6].reshape(V, n2, 6)
+        ev = e.reshape(V, n2, 1)
         JiT = np.swapaxes(Ji, 1, 2)
         JeT = np.swapaxes(Je, 1, 2)
         A = _ArrowNormal((JiT @ Ji).sum(axis=0), JiT @ Je, JeT @ Je)
         g = np.concatenate([(JiT @ ev).sum(axis=0)[:, 0], (JeT @ ev)[:, :, 0].ravel()])
         return e.ravel(), A, g
 
-    p, e, A, history, iterations, converged, message = _levenberg_marquardt(
-        evaluate, p0, M, max_iterations, ftol, xtol, gtol)
-    if not converged and strict:
-        raise ConvergenceError(f"calibrate_views: {message} (mean squared error went from "
-                               f"{history[0]:.6g} to {history[-1]:.6g} px^2)")
+
+def _views_result(problem, fit, opts):
+    """The :class:`MultiViewResult` at the solver's optimum (rotations in the half-open ball)."""
+    p, e, A = fit.p, fit.e, fit.A
+    ni, V = problem.ni, problem.V
     ext = p[ni:].reshape(V, 6)
     r_canon = canonical_rotvec(ext[:, :3])
     if not np.array_equal(r_canon, ext[:, :3]):
         p = p.copy()
         p[ni:] = np.concatenate([r_canon, ext[:, 3:]], axis=1).ravel()
-        e, A, _ = evaluate(p, True)
-    pi, s, k, ext = unpack(p)
+        e, A, _ = problem.evaluate(p, True)
+    pi, s, k, ext = problem.unpack(p)
     cameras = tuple(Camera(rotvec=ext[v, :3], t=ext[v, 3:], pi=pi, s=s, k=k) for v in range(V))
-    sse = float(e @ e)
-    Sinv = A.intrinsic_inverse()
-    if Sinv is None:
-        raise _singular_at_optimum()
-    cov = np.zeros((4 + nk, 4 + nk))
-    iidx = np.r_[0:4, 4 + kfree]
-    cov[np.ix_(iidx, iidx)] = _sigma2(sse, 2 * M, n_par) * Sinv
-    e3 = e.reshape(V, n, 2)
+    sse, M, counts = float(e @ e), problem.M, problem.counts
+    cov = _covariance(A.intrinsic_inverse(), _sigma2(sse, 2 * M, p.size), np.r_[0:4, 4 + problem.kfree],
+                      4 + opts.nk)
+    e3 = e.reshape(V, -1, 2)
     per_view = np.sqrt(np.einsum("vni,vni->v", e3, e3) / counts)
     return MultiViewResult(
         pi=_frozen(pi), s=_frozen(s), k=_frozen(k), cameras=cameras,
         rms=float(np.sqrt(sse / M)), per_view_rms=_frozen(per_view),
         covariance=_frozen(cov), std=_frozen(np.sqrt(np.diag(cov))),
-        iterations=iterations, cost_history=_frozen(history), converged=converged,
-        message=message, residuals=tuple(_frozen(e3[v, :counts[v]]) for v in range(V)),
-        model=model,
+        iterations=fit.iterations, cost_history=_frozen(fit.history), converged=fit.converged,
+        message=fit.message, residuals=tuple(_frozen(e3[v, :counts[v]]) for v in range(V)),
+        model=opts.model,
     )

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import DegenerateConfigurationError
+from .._validate import DegenerateConfigurationError, as_camera
 from ..camera import Camera
 from ..rotation import canonical_rotvec, rotvec_to_matrix
-from ._checks import _check_camera, _check_flag, _check_iterations, _check_model, _check_pair, _check_tol, _resize_k
+from ._checks import _check_pair, _fit_options, _resize_k
 from ._lm import _DenseNormal, _levenberg_marquardt
 from .linear import _is_planar, linear_calibration
 from .model import _project_jac
 from .results import CalibrationResult, ConvergenceError, _frozen
-from .uncertainty import _sigma2, _singular_at_optimum
+from .uncertainty import _covariance, _sigma2
 
 __all__ = ["calibrate"]
 
@@ -102,10 +102,18 @@ def calibrate(W, xi, initial=None, distortion=True, max_iterations=100, *,
     (True, True, True)
     """
     W, xi = _check_pair(W, xi)
-    max_iterations = _check_iterations(max_iterations)
-    distortion = _check_flag(distortion, "distortion")
-    nk = _check_model(model)
-    ftol, xtol, gtol = (_check_tol(v, n) for v, n in ((ftol, "ftol"), (xtol, "xtol"), (gtol, "gtol")))
+    opts = _fit_options(max_iterations, ftol, xtol, gtol, strict, distortion, model)
+    problem = _OneView(W, xi, _starting_camera(W, xi, initial), opts)
+    fit = _levenberg_marquardt(problem.evaluate, problem.p0, problem.N, opts.max_iterations,
+                               opts.ftol, opts.xtol, opts.gtol)
+    if not fit.converged and opts.strict:
+        raise ConvergenceError(f"calibrate: {fit.message} (e(p) went from {fit.history[0]:.6g} to "
+                               f"{fit.history[-1]:.6g} px^2); try a better initial camera or more iterations")
+    return _one_view_result(problem, fit)
+
+
+def _starting_camera(W, xi, initial):
+    """``p0``: :func:`linear_calibration`, or ``initial`` once checked to see every point."""
     N = W.shape[0]
     if N < 6:
         raise DegenerateConfigurationError(
@@ -117,61 +125,71 @@ def calibrate(W, xi, initial=None, distortion=True, max_iterations=100, *,
             "the world points are coplanar; a single-view calibration needs a non-coplanar "
             "target (or use calibrate_views with several views of the plane)")
     if initial is None:
-        start = linear_calibration(W, xi)
-    else:
-        start = _check_camera(initial, "initial")
-        behind = int(np.count_nonzero(~start.in_front(W)))
-        if behind:
-            raise ValueError(f"initial: {behind} of {N} world points are behind the initial camera "
-                             "(X3 <= 0); give a camera that sees the target")
-    p_full = np.concatenate([start.to_vector()[:10], _resize_k(start.k, nk)])
-    if not distortion:
-        p_full[10:] = 0.0
-    n_p = p_full.size
-    free = np.arange(n_p) if distortion else np.arange(10)
-    xi_flat = xi.ravel()
-    W1 = W[None]
+        return linear_calibration(W, xi)
+    start = as_camera(initial, "initial")
+    behind = int(np.count_nonzero(~start.in_front(W)))
+    if behind:
+        raise ValueError(f"initial: {behind} of {N} world points are behind the initial camera "
+                         "(X3 <= 0); give a camera that sees the target")
+    return start
 
-    def evaluate(pf, jac):
-        pp = p_full.copy()
-        pp[free] = pf
+
+class _OneView:
+    """One view's problem packed for the solver: the free entries of ``p`` and ``evaluate``.
+
+    ``p`` is ordered as ``Camera.to_vector()`` (12 entries, 15 with the
+    five-coefficient model); with ``distortion=False`` only the first 10 are
+    free and ``k`` stays 0.
+    """
+
+    def __init__(self, W, xi, start, opts):
+        self.W1, self.xi_flat, self.N = W[None], xi.ravel(), W.shape[0]
+        self.p_full = np.concatenate([start.to_vector()[:10], _resize_k(start.k, opts.nk)])
+        if not opts.distortion:
+            self.p_full[10:] = 0.0
+        self.free = np.arange(self.p_full.size) if opts.distortion else np.arange(10)
+        self.p0 = self.p_full[self.free]
+
+    def full(self, pf):
+        """All of ``p`` from its free entries."""
+        pp = self.p_full.copy()
+        pp[self.free] = pf
+        return pp
+
+    def evaluate(self, pf, jac):
+        """Residuals, or ``(e, J^T J, J^T e)``; None outside the model's domain (the solver's contract)."""
+        pp = self.full(pf)
         R, dR = rotvec_to_matrix(pp[0:3], return_jacobian=True)
-        proj, X3, J = _project_jac(W1, R[None], dR[None], pp[None, 3:6], pp[6:8], pp[8:10], pp[10:], jac)
+        proj, X3, J = _project_jac(self.W1, R[None], dR[None], pp[None, 3:6], pp[6:8], pp[8:10], pp[10:], jac)
         if not (np.all(X3 > 0) and np.all(pp[8:10] > 0)):
             return None
-        e = proj.ravel() - xi_flat
+        e = proj.ravel() - self.xi_flat
         if not jac:
             return e
-        J = J.reshape(2 * N, n_p)[:, free]
+        J = J.reshape(2 * self.N, pp.size)[:, self.free]
         return e, _DenseNormal(J.T @ J), J.T @ e
 
-    p, e, A, history, iterations, converged, message = _levenberg_marquardt(
-        evaluate, p_full[free], N, max_iterations, ftol, xtol, gtol)
-    if not converged and strict:
-        raise ConvergenceError(f"calibrate: {message} (e(p) went from {history[0]:.6g} to "
-                               f"{history[-1]:.6g} px^2); try a better initial camera or more iterations")
-    p_full[free] = p
+
+def _one_view_result(problem, fit):
+    """The :class:`CalibrationResult` at the solver's optimum."""
+    p_full = problem.full(fit.p)
+    e, A = fit.e, fit.A
     # Report the rotation in the half-open ball; if that changed the vector,
     # the Jacobian (and so the covariance) must be taken at the new one.
     r_canon = canonical_rotvec(p_full[:3])
     if not np.array_equal(r_canon, p_full[:3]):
         p_full[:3] = r_canon
-        e, A, _ = evaluate(p_full[free], True)
-    camera = Camera.from_vector(p_full)
-    sse = float(e @ e)
-    Ainv = A.inverse()
-    if Ainv is None:
-        raise _singular_at_optimum()
-    cov = np.zeros((n_p, n_p))
-    cov[np.ix_(free, free)] = _sigma2(sse, 2 * N, free.size) * Ainv
+        e, A, _ = problem.evaluate(p_full[problem.free], True)
+    sse, N, free = float(e @ e), problem.N, problem.free
+    cov = _covariance(A.inverse(), _sigma2(sse, 2 * N, free.size), free, p_full.size)
     return CalibrationResult(
-        camera=camera,
+        camera=Camera.from_vector(p_full),
         rms=float(np.sqrt(sse / N)),
         residuals=_frozen(e.reshape(N, 2)),
         covariance=_frozen(cov),
         std=_frozen(np.sqrt(np.diag(cov))),
-        iterations=iterations,
-        cost_history=_frozen(history),
-        converged=converged,
-        message=message,
+        iterations=fit.iterations,
+        cost_history=_frozen(fit.history),
+        converged=fit.converged,
+        message=fit.message,
     )

@@ -10,8 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import DegenerateConfigurationError, as_finite_scalar, as_points
-from ._checks import _check_camera, _check_flag
+from .._validate import (
+    DegenerateConfigurationError,
+    as_bool,
+    as_camera,
+    as_points,
+    as_positive_scalar,
+)
 from ._lm import _DenseNormal
 from .model import projection_jacobian
 
@@ -24,11 +29,20 @@ def _sigma2(sse, n_res, n_free):
     return sse / dof if dof > 0 else np.nan
 
 
-def _singular_at_optimum():
-    return DegenerateConfigurationError(
-        "the normal matrix J^T J is singular at the optimum: the data do not determine "
-        "all parameters")
+def _covariance(block_inverse, sigma2, index, size):
+    """``sigma^2`` times a block of ``(J^T J)^-1``, placed at ``index`` in a (size, size) matrix.
 
+    ``block_inverse`` is the inverse of the normal matrix (for several views
+    its intrinsic block, the extrinsics marginalized out), or None when that
+    is singular; rows and columns of the parameters held fixed stay zero.
+    """
+    if block_inverse is None:
+        raise DegenerateConfigurationError(
+            "the normal matrix J^T J is singular at the optimum: the data do not determine "
+            "all parameters")
+    cov = np.zeros((size, size))
+    cov[np.ix_(index, index)] = sigma2 * block_inverse
+    return cov
 
 
 def cramer_rao_bound(camera, W, sigma, distortion=True):
@@ -69,12 +83,10 @@ def cramer_rao_bound(camera, W, sigma, distortion=True):
     >>> bool(np.all(std > 0)), bool(np.allclose(np.sqrt(np.diag(cramer_rao_bound(cam, W, 1.0))), 2 * std))
     (True, True)
     """
-    _check_camera(camera, "camera")
+    as_camera(camera, "camera")
     W = as_points(W, "W", 3, min_count=6, batch=False)
-    sigma = as_finite_scalar(sigma, "sigma")
-    if not sigma > 0:
-        raise ValueError(f"sigma must be > 0 (pixels), got {sigma:g}")
-    distortion = _check_flag(distortion, "distortion")
+    sigma = as_positive_scalar(sigma, "sigma")
+    distortion = as_bool(distortion, "distortion")
     J = projection_jacobian(camera, W).reshape(-1, 12)
     free = np.arange(12) if distortion else np.arange(10)
     info = J[:, free].T @ J[:, free]

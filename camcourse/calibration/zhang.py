@@ -16,9 +16,95 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import DegenerateConfigurationError
+from .._validate import DegenerateConfigurationError, as_camera
+from ..camera import Camera
 from ..rotation import nearest_rotation
-from .linear import _RANK_RTOL, _smallest_singular, hartley_normalization, linear_calibration
+from .linear import (
+    _RANK_RTOL,
+    _is_planar,
+    _smallest_singular,
+    hartley_normalization,
+    linear_calibration,
+)
+
+
+def _initial_views(W_list, xi_list, initial):
+    """Starting intrinsics ``(pi, s, k)`` and the starting camera of every view.
+
+    From ``initial`` when given (a Camera: its intrinsics, with each view's
+    pose computed; a sequence: every view's camera); otherwise Zhang's
+    closed form from the planar views, or the median of the non-planar
+    views' linear calibrations (App. C). Every view's points must be in
+    front of its starting camera.
+    """
+    K, starts, k0 = _from_initial(initial, len(W_list))
+    if starts is None:
+        K, starts = _computed_starts(W_list, xi_list, K)
+    for v, cam in enumerate(starts):
+        behind = int(np.count_nonzero(~cam.in_front(W_list[v])))
+        if behind and isinstance(initial, (list, tuple)):
+            raise ValueError(f"initial: view {v} has {behind} of {W_list[v].shape[0]} points behind its "
+                             "starting camera (X3 <= 0)")
+        if behind:
+            raise DegenerateConfigurationError(
+                f"the initialization places {behind} of {W_list[v].shape[0]} points of view {v} behind "
+                "the camera; the correspondences of that view are probably wrong")
+    return np.array([K[0, 2], K[1, 2]]), np.array([K[0, 0], K[1, 1]]), k0, starts
+
+
+def _from_initial(initial, V):
+    """``(K, starts, k0)`` from the user's ``initial``: None, a Camera or V Cameras."""
+    if initial is None:
+        return None, None, np.zeros(2)
+    if isinstance(initial, Camera):
+        first, starts = initial, None
+    elif isinstance(initial, (list, tuple)):
+        if len(initial) != V:
+            raise ValueError(f"initial must have one Camera per view ({V}), got {len(initial)}")
+        starts = [as_camera(c, f"initial[{v}]") for v, c in enumerate(initial)]
+        first = starts[0]
+    else:
+        raise ValueError("initial must be None, a Camera or a sequence of Cameras, "
+                         f"got {type(initial).__name__}")
+    pi0, s0 = first.pi, first.s
+    return np.array([[s0[0], 0, pi0[0]], [0, s0[1], pi0[1]], [0, 0, 1.0]]), starts, first.k
+
+
+def _computed_starts(W_list, xi_list, K):
+    """Every view's starting camera; ``K`` from Zhang's closed form or App. C when None."""
+    V = len(W_list)
+    planar = [_is_planar(w) for w in W_list]
+    homographies = {}
+    for v in range(V):
+        if planar[v]:
+            c, E = _plane_frame(W_list[v])
+            uv = (W_list[v] - c) @ E[:2].T
+            homographies[v] = (_homography(uv, xi_list[v], f"view {v}"), c, E)
+    linear = {}
+    if K is None:
+        K, linear = _starting_intrinsics(homographies, W_list, xi_list, planar)
+    starts = []
+    for v in range(V):
+        if planar[v]:
+            R, t = _extrinsics_from_homography(homographies[v][0], K, *homographies[v][1:])
+            starts.append(Camera.from_matrix(R, t, K[:2, 2], (K[0, 0], K[1, 1])))
+        else:
+            starts.append(linear[v] if v in linear else _linear_view(W_list[v], xi_list[v], v))
+    return K, starts
+
+
+def _starting_intrinsics(homographies, W_list, xi_list, planar):
+    """K from two or more plane homographies (Zhang), else the median of the 3-D views' linear K."""
+    if len(homographies) >= 2:
+        return _zhang_intrinsics([h[0] for h in homographies.values()],
+                                 np.concatenate([xi_list[v] for v in homographies])), {}
+    if len(homographies) < len(W_list):
+        linear = {v: _linear_view(W_list[v], xi_list[v], v) for v in range(len(W_list)) if not planar[v]}
+        return np.median(np.stack([c.K for c in linear.values()]), axis=0), linear
+    raise DegenerateConfigurationError(
+        "one view of a planar target cannot determine the intrinsics; give at least two "
+        "views (three or more recommended) at different tilts, or a non-coplanar target")
+
 
 def _linear_view(W, xi, v):
     """linear_calibration of one view, with the view named in any error."""
