@@ -821,3 +821,75 @@ def test_calibrate_views_partial_boards_cut_by_the_frame():
                                   [x.reshape(-1, 1, 2).astype(np.float32) for x in noisy], (640, 480),
                                   None, None, flags=cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3, criteria=crit)
     assert abs(res.rms - rms) < 1e-4 * rms
+
+
+# --------------------------------------------------------------------------
+# The same optimum as scipy.optimize.least_squares (the _lm docstring's comparison)
+# --------------------------------------------------------------------------
+
+# Why these tolerances: near the minimum the cost is quadratic, and the excess
+# cost of a parameter vector p over the optimum is |J (p - p*)|^2, which in
+# units of the reported covariance sigma^2 (J^T J)^-1 is z^2 sigma^2 with z
+# the Mahalanobis distance. Both solvers stop once a step lowers the cost by
+# less than ftol = 1e-12 of itself (about (2N - n) sigma^2), so z is at most
+# about sqrt(1e-12 * 2N) ~ 3e-5 for these sizes: a tenth of a thousandth of a
+# standard deviation (1e-4) leaves a margin of ~3, and the rms, which moves
+# only to second order, agrees to far better than 1e-9 relative.
+_LSQ_TOL = {"ftol": 1e-12, "xtol": 1e-10, "gtol": 1e-10}
+
+
+def _scipy_fit(cameras, Ws, xis, n_shared):
+    """least_squares(method="lm") on views sharing intrinsics, with the public projection_jacobian.
+
+    Parameters ``[pi, s, k, (r, t) per view]``; the model is Camera.project
+    and the Jacobian projection_jacobian, view by view, so the residuals are
+    not computed by the code the library's solver runs.
+    """
+    from scipy.optimize import least_squares
+
+    V = len(Ws)
+
+    def cams(p):
+        return [Camera(rotvec=p[n_shared + 6 * v:n_shared + 6 * v + 3], t=p[n_shared + 6 * v + 3:n_shared + 6 * v + 6],
+                       pi=p[0:2], s=p[2:4], k=p[4:n_shared]) for v in range(V)]
+
+    def fun(p):
+        return np.concatenate([(c.project(W) - xi).ravel() for c, W, xi in zip(cams(p), Ws, xis)])
+
+    def jac(p):
+        out = np.zeros((sum(2 * len(W) for W in Ws), n_shared + 6 * V))
+        row = 0
+        for v, (c, W) in enumerate(zip(cams(p), Ws)):
+            J = projection_jacobian(c, W).reshape(-1, 12)
+            out[row:row + J.shape[0], :n_shared] = J[:, 6:6 + n_shared]
+            out[row:row + J.shape[0], n_shared + 6 * v:n_shared + 6 * v + 6] = J[:, :6]
+            row += J.shape[0]
+        return out
+
+    c0 = cameras[0]
+    p0 = np.concatenate([c0.pi, c0.s, c0.k[:n_shared - 4], *[np.r_[c.rotvec, c.t] for c in cameras]])
+    sol = least_squares(fun, p0, jac, method="lm", x_scale="jac", **_LSQ_TOL)
+    assert sol.success, sol.message
+    return sol.x, float(np.sqrt(2 * sol.cost / sum(len(W) for W in Ws)))
+
+
+def test_calibrate_reaches_the_optimum_of_scipy_least_squares_lm():
+    rng = np.random.default_rng(21)
+    xi = TRUTH.project(W3) + rng.normal(0, 0.3, (len(W3), 2))
+    lin = linear_calibration(W3, xi)
+    ours = calibrate(W3, xi, initial=lin)
+    x, rms = _scipy_fit([lin], [W3], [xi], 6)
+    theirs = np.r_[x[6:12], x[0:6]]                    # back to Camera.to_vector()'s order
+    assert np.abs((ours.camera.to_vector() - theirs) / ours.std).max() < 1e-4
+    assert ours.rms == pytest.approx(rms, rel=1e-9)
+
+
+def test_calibrate_views_reaches_the_optimum_of_scipy_least_squares_lm():
+    rng = np.random.default_rng(22)
+    W, cams = planar_views(6, rng)
+    xis = [c.project(W) + rng.normal(0, 0.2, (len(W), 2)) for c in cams]
+    start = calibrate_views(W, xis, distortion=False)      # both solvers from the same cameras
+    ours = calibrate_views(W, xis, initial=list(start.cameras))
+    x, rms = _scipy_fit(list(start.cameras), [W] * 6, xis, 6)
+    assert np.abs((np.r_[ours.pi, ours.s, ours.k] - x[:6]) / ours.std).max() < 1e-4
+    assert ours.rms == pytest.approx(rms, rel=1e-9)
