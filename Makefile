@@ -11,7 +11,7 @@ PIP    := $(PY) -m pip install --quiet --require-hashes
 STAMP  := $(VENV)/.installed-stamp
 ROLES  := lab grade docs test
 
-.PHONY: lab test test-fast bench figures site student-edition lock clean
+.PHONY: lab test test-fast bench figures structure site student-edition lock clean
 
 # The venv itself, with the pinned pip and setuptools (the editable install builds without isolation).
 $(VENV)/.build-stamp: locks/build.txt
@@ -47,6 +47,11 @@ bench: $(STAMP)
 
 figures: $(VENV)/.lab-stamp
 	MPLBACKEND=Agg $(VENV)/bin/camcourse figures -o figures
+
+# Structure measures (issue 14): lines per module and function outside docstrings, import cycles,
+# repeated code; exits 1 over the limits (tools/structure.py, standard library only).
+structure:
+	$(PYTHON) tools/structure.py
 
 # The course website from the committed notebooks (not re-executed), in site/_build/html.
 site: $(VENV)/.docs-stamp
