@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_float_array, as_matrices, as_points
+from ._validate import as_float_array, as_matrices, as_points, as_vector
 from .distortion import _distort, _distort5, _undistort, _undistort5
 from .rotation import matrix_to_rotvec, rotvec_to_matrix
 
@@ -69,10 +69,7 @@ def perspective(X: ArrayLike) -> NDArray[np.float64]:
 
 
 def _vector(value, name, n):
-    arr = as_float_array(value, name)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    arr = arr.astype(float, copy=True)
+    arr = as_vector(value, n, name).astype(float, copy=True)
     arr.setflags(write=False)
     return arr
 

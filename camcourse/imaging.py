@@ -26,10 +26,11 @@ from __future__ import annotations
 import numpy as np
 
 from ._validate import (as_camera, as_float_array, as_int_in_range, as_int_pair, as_positive_scalar, as_rng,
-                        as_scalar_in_range)
+                        as_scalar_in_range, as_vector)
 from .camera import Camera
 from .distortion import max_radius, radial_factor
 from .optics import defocus as _defocus
+from .rotation import matrix_to_rotvec
 from .targets import Target
 
 __all__ = ["look_at", "render_target", "render_checkerboard", "render_circle_grid", "pixel_rays",
@@ -121,13 +122,7 @@ def look_at(t, aim, up=(0.0, -1.0, 0.0), *, pi=(320.0, 240.0), s=(600.0, 600.0),
     >>> cam.project([[4, 2.5, 0], [5, 2.5, 0]]).round(6).tolist()
     [[320.0, 240.0], [350.0, 240.0]]
     """
-    from .rotation import matrix_to_rotvec
-
-    t = as_float_array(t, "t")
-    aim, up = as_float_array(aim, "aim"), as_float_array(up, "up")
-    for name, arr in (("t", t), ("aim", aim), ("up", up)):
-        if arr.shape != (3,):
-            raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
+    t, aim, up = as_vector(t, 3, "t"), as_vector(aim, 3, "aim"), as_vector(up, 3, "up")
     kk = aim - t
     if not np.linalg.norm(kk) > 0:
         raise ValueError("aim must differ from the camera centre t")

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import as_float_array, as_int_pair, as_points, as_positive_scalar
+from ._validate import as_float_array, as_int_pair, as_points, as_positive_scalar, as_vector
 
 __all__ = [
     "checkerboard",
@@ -52,9 +52,7 @@ def _margin(margin, default: float) -> float:
 
 
 def _unit(v, name: str) -> np.ndarray:
-    v = as_float_array(v, name)
-    if v.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {v.shape}")
+    v = as_vector(v, 3, name)
     n = np.linalg.norm(v)
     if not abs(n - 1.0) < 1e-9:
         raise ValueError(f"{name} must be a unit vector, got norm {n:.6g}")
@@ -112,9 +110,7 @@ class TargetPlane:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        origin = as_float_array(self.origin, "origin")
-        if origin.shape != (3,):
-            raise ValueError(f"origin must have shape (3,), got {origin.shape}")
+        origin = as_vector(self.origin, 3, "origin")
         u, v = _unit(self.u, "u"), _unit(self.v, "v")
         if abs(u @ v) > 1e-9:
             raise ValueError(f"u and v must be orthogonal, got u . v = {u @ v:.3g}")
