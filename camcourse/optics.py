@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage, signal
+from scipy import ndimage, signal, special
 
 from ._validate import (as_finite_scalar, as_float_array, as_int_at_least, as_positive, as_positive_scalar,
                         broadcast_shape)
@@ -791,8 +791,6 @@ def airy_pattern(radius: ArrayLike, f_number: ArrayLike, wavelength: ArrayLike =
     >>> bool(airy_pattern(airy_diameter(8) / 2, 8) < 1e-20)       # the first dark ring
     True
     """
-    from scipy import special
-
     r = as_positive(radius, "radius", allow_zero=True)
     n = as_positive(f_number, "f_number")
     lam = as_positive(wavelength, "wavelength")

@@ -6,6 +6,8 @@ Curves and frames from :mod:`camcourse.sensor`, the Bayer layout from
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from matplotlib.patches import Circle, FancyArrowPatch, FancyBboxPatch, Polygon, Rectangle
 
@@ -84,8 +86,6 @@ def figure_9_iso_noise(low=(100, 1.0), high=(1600, 1 / 15), rng=SEED):
     >>> [ax.get_title() for ax in fig.axes[:2]]
     ['(a) ISO 100, 1 s', '(b) ISO 1600, 1/15 s']
     """
-    import dataclasses
-
     gen = np.random.default_rng(rng)
     img = _bookshelf_scene()[0]
     luminance = img @ np.array([0.2126, 0.7152, 0.0722])
