@@ -11,7 +11,7 @@ PIP    := $(PY) -m pip install --quiet --require-hashes
 STAMP  := $(VENV)/.installed-stamp
 ROLES  := lab grade docs test
 
-.PHONY: lab test test-fast bench figures structure site student-edition lock clean
+.PHONY: lab test test-fast notebooks format lint bench figures structure site student-edition lock clean
 
 # The venv itself, with the pinned pip and setuptools (the editable install builds without isolation).
 $(VENV)/.build-stamp: locks/build.txt
@@ -41,6 +41,24 @@ test: $(STAMP)
 # Same as `pytest --fast`; the markers are listed in pyproject.toml ([tool.pytest.ini_options]).
 test-fast: $(STAMP)
 	MPLBACKEND=Agg $(PY) -m pytest -m "not slow and not browser and not notebooks and not data"
+
+# Re-execute the lecture notebooks in the pinned environment and store them in canonical form
+# (tools/notebooks.py: fixed hash seed, no timestamps, stable widget ids), then check the 1 MB budget.
+# NOTEBOOKS=notebooks/03-camera-model.ipynb re-runs one; the git diff afterwards is the change.
+NOTEBOOKS ?= notebooks/*.ipynb
+notebooks: $(STAMP)
+	nice -n 15 $(PY) tools/notebooks.py $(NOTEBOOKS)
+	$(PY) tools/notebook_size.py $(NOTEBOOKS)
+
+# The formatter and ruff's safe fixes over the whole repository (pyproject's [tool.ruff]).
+format: $(STAMP)
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+# Read-only: what `make format` would leave to fix by hand.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 bench: $(STAMP)
 	MPLBACKEND=Agg $(PY) benchmarks/run.py

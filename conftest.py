@@ -65,18 +65,23 @@ def required_components(config=None) -> set[str]:
     names = set(re.split(r"[\s,]+", os.environ.get("CAMCOURSE_REQUIRE", "").strip())) - {""}
     unknown = names - set(COMPONENTS)
     if unknown:
-        raise pytest.UsageError(f"CAMCOURSE_REQUIRE names unknown components {sorted(unknown)}; "
-                                f"known: {' '.join(COMPONENTS)}")
+        raise pytest.UsageError(
+            f"CAMCOURSE_REQUIRE names unknown components {sorted(unknown)}; known: {' '.join(COMPONENTS)}"
+        )
     return names
 
 
 def pytest_addoption(parser):
-    parser.addoption("--fast", action="store_true", default=False,
-                     help="the fast unit subset: deselect tests marked " + ", ".join(NOT_FAST))
+    parser.addoption(
+        "--fast",
+        action="store_true",
+        default=False,
+        help="the fast unit subset: deselect tests marked " + ", ".join(NOT_FAST),
+    )
 
 
 def pytest_configure(config):
-    required_components(config)          # a typo in CAMCOURSE_REQUIRE stops the run at once
+    required_components(config)  # a typo in CAMCOURSE_REQUIRE stops the run at once
 
 
 def _markers_from_fixtures(item) -> set[str]:
@@ -131,10 +136,12 @@ def components_of_skip(markers, reason: str) -> set[str]:
 
 def _fail_skip(report, required: set[str], reason: str) -> None:
     report.outcome = "failed"
-    report.longrepr = (f"required component(s) {', '.join(sorted(required))} skipped "
-                       f"(CAMCOURSE_REQUIRE={os.environ.get('CAMCOURSE_REQUIRE', '')!r}): {reason}\n"
-                       "CI must run these tests: install what the reason names, or unset "
-                       "CAMCOURSE_REQUIRE on a machine that does not have it.")
+    report.longrepr = (
+        f"required component(s) {', '.join(sorted(required))} skipped "
+        f"(CAMCOURSE_REQUIRE={os.environ.get('CAMCOURSE_REQUIRE', '')!r}): {reason}\n"
+        "CI must run these tests: install what the reason names, or unset "
+        "CAMCOURSE_REQUIRE on a machine that does not have it."
+    )
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -188,20 +195,23 @@ def pytest_terminal_summary(terminalreporter):
         required = required_components()
         terminalreporter.section("tests per marker")
         outcomes = ("passed", "failed", "skipped", "xfailed", "xpassed")
-        terminalreporter.write_line(f"{'marker':12s} {'tests':>6s} " + " ".join(f"{o:>8s}" for o in outcomes)
-                                    + "  in CI")
+        terminalreporter.write_line(
+            f"{'marker':12s} {'tests':>6s} " + " ".join(f"{o:>8s}" for o in outcomes) + "  in CI"
+        )
         for name in [*COMPONENTS, "unmarked"]:
             per = _by_marker.get(name, {})
             total = sum(len(ids) for ids in per.values())
             if not total and name == "unmarked":
                 continue
             ci = "required" if name in required else ("-" if name == "unmarked" else "may skip")
-            terminalreporter.write_line(f"{name:12s} {total:6d} "
-                                        + " ".join(f"{len(per.get(o, ())):8d}" for o in outcomes)
-                                        + f"  {ci}")
+            terminalreporter.write_line(
+                f"{name:12s} {total:6d} " + " ".join(f"{len(per.get(o, ())):8d}" for o in outcomes) + f"  {ci}"
+            )
         if required and "data" not in required:
-            terminalreporter.write_line("data is not required: the real photographs (../shared/data) are "
-                                        "not part of the repository, so CI has none and those tests skip.")
+            terminalreporter.write_line(
+                "data is not required: the real photographs (../shared/data) are "
+                "not part of the repository, so CI has none and those tests skip."
+            )
     for nodeid, reason in _collect_skips:
         terminalreporter.write_line(f"whole file skipped at collection: {nodeid}: {reason}")
     if _notebook_times:

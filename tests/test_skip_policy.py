@@ -27,7 +27,7 @@ markers =
     sandbox: bubblewrap
 """
 
-TESTS = '''
+TESTS = """
 import pytest
 
 @pytest.fixture
@@ -65,7 +65,7 @@ def test_skips_for_another_reason():
 @pytest.mark.xfail(reason="known gap", strict=True)
 def test_known_gap():
     raise AssertionError
-'''
+"""
 
 
 @pytest.fixture
@@ -81,14 +81,14 @@ def session(pytester, monkeypatch):
         if require is not None:
             monkeypatch.setenv("CAMCOURSE_REQUIRE", require)
         return pytester.runpytest_subprocess(*args)
+
     return run
 
 
 def test_without_requirements_skips_stay_skips_with_reasons(session):
     result = session()
     result.assert_outcomes(passed=2, skipped=5, xfailed=1)
-    result.stdout.fnmatch_lines(["*SKIPPED*OpenCV is not importable here*",
-                                 "*SKIPPED*chromium is not installed*"])
+    result.stdout.fnmatch_lines(["*SKIPPED*OpenCV is not importable here*", "*SKIPPED*chromium is not installed*"])
     assert result.ret == 0
 
 
@@ -98,10 +98,14 @@ def test_a_required_component_that_skipped_fails_and_is_named(session):
     # unrelated skip stay skips; the strict xfail is not a skip.
     result.assert_outcomes(passed=2, skipped=2, failed=2, errors=1, xfailed=1)
     # (errors, a skip in a fixture, are listed before failures)
-    result.stdout.fnmatch_lines(["*required component(s) browser skipped*chromium is not installed*",
-                                 "*required component(s) cv2 skipped*OpenCV is not importable here*",
-                                 "*required component(s) cv2 skipped*could not import 'cv2'*",
-                                 "*data is not required*"])
+    result.stdout.fnmatch_lines(
+        [
+            "*required component(s) browser skipped*chromium is not installed*",
+            "*required component(s) cv2 skipped*OpenCV is not importable here*",
+            "*required component(s) cv2 skipped*could not import 'cv2'*",
+            "*data is not required*",
+        ]
+    )
     result.stdout.no_fnmatch_line("*required component(s) data*")
     assert result.ret != 0
 
@@ -133,26 +137,32 @@ def test_fast_leaves_out_the_slow_and_outside_ones(session):
 
 def test_summary_counts_tests_per_marker(session):
     result = session(require="sandbox")
-    result.stdout.re_match_lines([r"marker\s+tests\s+passed\s+failed\s+skipped\s+xfailed",
-                                  r"cv2\s+3\s+0\s+0\s+2\s+1\s+0\s+may skip",
-                                  r"browser\s+1\s+0\s+0\s+1\s+0\s+0\s+may skip",
-                                  r"data\s+1\s+0\s+0\s+1\s+0\s+0\s+may skip",
-                                  r"slow\s+1\s+1\s+0\s+0\s+0\s+0\s+may skip",
-                                  r"sandbox\s+0\s+0\s+0\s+0\s+0\s+0\s+required",
-                                  r"unmarked\s+2\s+1\s+0\s+1\s+0\s+0"])
+    result.stdout.re_match_lines(
+        [
+            r"marker\s+tests\s+passed\s+failed\s+skipped\s+xfailed",
+            r"cv2\s+3\s+0\s+0\s+2\s+1\s+0\s+may skip",
+            r"browser\s+1\s+0\s+0\s+1\s+0\s+0\s+may skip",
+            r"data\s+1\s+0\s+0\s+1\s+0\s+0\s+may skip",
+            r"slow\s+1\s+1\s+0\s+0\s+0\s+0\s+may skip",
+            r"sandbox\s+0\s+0\s+0\s+0\s+0\s+0\s+required",
+            r"unmarked\s+2\s+1\s+0\s+1\s+0\s+0",
+        ]
+    )
 
 
 def test_a_whole_file_skipped_at_collection_fails_when_its_component_is_required(session, pytester):
-    pytester.makepyfile(test_module_skip='''
+    pytester.makepyfile(
+        test_module_skip="""
 import pytest
 pytest.importorskip("playwright_not_installed_here")
 
 def test_never_collected():
     assert False
-''')
+"""
+    )
     result = session("test_module_skip.py", require="browser")
     assert result.ret != 0
     result.stdout.fnmatch_lines(["*required component(s) browser skipped*playwright_not_installed_here*"])
     relaxed = session("test_module_skip.py", require="cv2")
     relaxed.stdout.fnmatch_lines(["*whole file skipped at collection*playwright_not_installed_here*"])
-    assert relaxed.ret == 5          # nothing ran, nothing failed
+    assert relaxed.ret == 5  # nothing ran, nothing failed
