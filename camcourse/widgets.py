@@ -59,9 +59,18 @@ rebuilding the page's output. So an update of a live explorer:
   once and kept as a background; an update restores it and draws the
   artists, plus any fixed artist above and overlapping them, in the figure's
   own order (:class:`_LiveFrame`). Limits, titles, 3-D view or figure size
-  changing (:meth:`Explorer._static_key`) redraw the background;
-- encodes the PNG straight from the Agg buffer at zlib level 1 (about half
-  the time of the default level, a few per cent larger);
+  changing (:meth:`Explorer._static_key`) redraw the background, so the
+  explorers keep them fixed while a slider moves (the Bayer zoom magnifies
+  its crop within a fixed frame); fixed texts sit below the moving lines
+  (zorder 1) and moving labels are glyph markers, made once;
+- leaves out the readouts: the figure texts among ``explorer.artists``
+  (the numbers that change on every update, which FreeType would lay out
+  and render glyph by glyph on each redraw) are shown as HTML beside the
+  picture, and the picture is cropped to what the figure draws besides them
+  (``explorer.crop``); the static figure keeps them;
+- encodes the PNG straight from the Agg buffer, with its own writer
+  (unfiltered rows, zlib level 1: a third of the time of Pillow's encoder
+  for about the same size), also for ipympl's pushed pictures;
 - is coalesced: control changes arriving while an update runs are merged,
   and only the latest values are drawn next. Across the comm, ipywidgets
   already keeps at most one change per control in flight and sends the
@@ -78,13 +87,18 @@ Conventions (shapes, units, frames) are those of ``docs/conventions.md``.
 from __future__ import annotations
 
 import dataclasses
+import html
 import io
+import struct
 import textwrap
+import zlib
 
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 
 from . import calibration, color, distortion, imaging, optics, rotation, sensor, targets
 from ._validate import (
@@ -163,6 +177,8 @@ def _new_figure(figsize):
         for attr, value in (("header_visible", False), ("resizable", False)):
             if hasattr(canvas, attr):
                 setattr(canvas, attr, value)
+        if hasattr(canvas, "get_diff_image"):
+            canvas.get_diff_image = lambda: _ipympl_diff_image(canvas)
         return fig
     fig = Figure(figsize=figsize, dpi=_DPI)
     FigureCanvasAgg(fig)
@@ -185,18 +201,65 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-# zlib level of the live pictures: level 1 encodes in about half the time of
-# Pillow's default (6) for a few per cent more bytes (benchmarks/bench_widgets.py).
+# zlib level of the live pictures: level 1 deflates in about a third of the
+# time of level 6 for a few per cent more bytes (benchmarks/bench_widgets.py).
 _PNG_LEVEL = 1
 
 
-def _encode_png(rgba, level=_PNG_LEVEL) -> bytes:
-    """PNG bytes of an (H, W, 4) uint8 RGBA buffer (the Agg canvas), without metadata."""
-    from PIL import Image
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
-    buf = io.BytesIO()
-    Image.fromarray(np.asarray(rgba), "RGBA").save(buf, format="png", compress_level=level)
-    return buf.getvalue()
+
+def _encode_png(pixels, level=_PNG_LEVEL) -> bytes:
+    """PNG bytes of an (H, W, 4) uint8 RGBA buffer (the Agg canvas), without metadata.
+
+    Written here rather than by Pillow, whose encoder tries every PNG row
+    filter on every row: a figure is mostly flat colour, which deflate packs
+    well unfiltered, so the row filter buys a few per cent of size for three
+    times the time. An opaque buffer (every figure here) is stored as RGB,
+    a quarter fewer bytes to deflate and to send.
+    """
+    pixels = np.asarray(pixels)
+    if pixels.ndim != 3 or pixels.shape[2] != 4 or pixels.dtype != np.uint8:
+        raise ValueError(f"pixels must be an (H, W, 4) uint8 array, got {pixels.dtype} {pixels.shape}")
+    if (pixels[..., 3] == 255).all():
+        pixels, colour_type = pixels[..., :3], 2
+    else:
+        colour_type = 6
+    h, w, c = pixels.shape
+    rows = np.empty((h, 1 + w * c), np.uint8)
+    rows[:, 0] = 0  # filter type 0 (none) on every row
+    body = rows[:, 1:]
+    body.shape = (h, w, c)  # a view (raises rather than copy): one copy of a cropped buffer, not two
+    body[...] = pixels
+    header = struct.pack(">IIBBBBB", w, h, 8, colour_type, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", header)
+            + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _png_chunk(b"IEND", b""))
+
+
+def _ipympl_diff_image(canvas):
+    """ipympl's picture update, encoded by :func:`_encode_png` at ``_PNG_LEVEL``.
+
+    Does what matplotlib's ``FigureCanvasWebAggCore.get_diff_image`` does
+    (the whole picture when its size changed or it has transparency, else
+    only the changed pixels over transparent ones, which the browser
+    composites over its last picture), whose Pillow encoder at the default
+    zlib level is most of the kernel's cost of a pushed picture.
+    """
+    if not canvas._png_is_old:
+        return None
+    pixels = np.asarray(canvas.get_renderer().buffer_rgba())
+    words = pixels.view(np.uint32)[..., 0]
+    last = getattr(canvas, "_last_buff", None)
+    if canvas._force_full or last is None or last.shape != words.shape or (pixels[..., 3] != 255).any():
+        canvas.set_image_mode("full")
+        out = pixels
+    else:
+        canvas.set_image_mode("diff")
+        out = np.where((words != last)[..., None], pixels, 0).astype(np.uint8)
+    canvas._last_buff = words.copy()
+    canvas._force_full = canvas._png_is_old = False
+    return _encode_png(out)
 
 
 def _agg_draw(canvas):
@@ -398,6 +461,7 @@ class Explorer:
     figsize = FIGSIZE
     _defaults: dict = {}
     _checks: dict = {}
+    _readouts_beside = False  # readouts to the right of the picture (else above it)
 
     def __init__(self, **params):
         self._check_names(params)
@@ -415,6 +479,13 @@ class Explorer:
         self.updates_drawn = 0  # live pictures made (each coalesced batch of control moves makes one)
         self.fig = _new_figure(self.figsize)
         self._build()
+        # Figure texts among the artists (the numeric readouts): the live view
+        # shows them as HTML beside the picture, matplotlib draws them only in
+        # the static figure (module docstring, "Live pictures").
+        self._readouts = {name: a for name, a in self.artists.items()
+                          if isinstance(a, Text) and a in self.fig.texts}
+        self._readout_view = None  # the ipywidgets.HTML of the readouts
+        self.crop = None           # (rows, columns) slices of the live picture, set when it is drawn
         self._compute()
         self._render()
 
@@ -519,12 +590,23 @@ class Explorer:
                                 names="value")
             if _canvas_is_widget(self.fig):
                 view = self.fig.canvas
+                # The view's own requests for a picture (when it opens, after a
+                # resize) get the live picture too: without the readouts, which
+                # it shows beside it, and without a full redraw.
+                view.handle_draw = lambda event: self._refresh()
             else:
                 self._view = view = w.Image(format="png")
             boxes = list(self._controls.values())
             per_column = 4 if len(boxes) > 6 else 3
             columns = [w.VBox(boxes[i:i + per_column]) for i in range(0, len(boxes), per_column)]
-            self._widget = _layout_class()([w.HBox(columns), view], explorer=self)
+            children = [w.HBox(columns), view]
+            if self._readouts:
+                self._readout_view = w.HTML()
+                if self._readouts_beside:
+                    children[1] = w.HBox([view, self._readout_view])
+                else:
+                    children.insert(1, self._readout_view)
+            self._widget = _layout_class()(children, explorer=self)
             self._sync_controls()
             # The first picture is the one a saved notebook keeps in its widget
             # state: made once, so at the default (smaller) zlib level.
@@ -590,19 +672,80 @@ class Explorer:
         if ipympl:
             self.fig.canvas.blit(self.fig.bbox)  # sends the changed pixels now
         else:
-            self._view.value = _encode_png(self.fig.canvas.buffer_rgba(), level)
+            self._view.value = self._live_pixels_png(level)
+        if self._readout_view is not None:
+            self._readout_view.value = self.readout_html()
         self.updates_drawn += 1
 
     def _live_render(self):
-        """Leave the current picture in the Agg buffer, redrawing only what moved."""
+        """Leave the current picture in the Agg buffer, redrawing only what moved, without the readouts."""
         if self._live is None:
-            self._live = _LiveFrame(self.fig, self.artists.values())
-        self._live.render(self._static_key())
+            moving = [a for a in self.artists.values() if all(a is not r for r in self._readouts.values())]
+            self._live = _LiveFrame(self.fig, moving)
+        shown = {name: a.get_visible() for name, a in self._readouts.items()}
+        for a in self._readouts.values():
+            a.set_visible(False)
+        try:
+            drawn = self._live.full_renders
+            self._live.render(self._static_key())
+            if self.crop is None or self._live.full_renders != drawn:
+                self.crop = self._content_crop(self.crop)
+        finally:
+            for name, a in self._readouts.items():
+                a.set_visible(shown[name])
+        self.fig.stale = False
+
+    def _content_crop(self, previous=None):
+        """Rows and columns of the figure that hold something besides the readouts (a few pixels of margin).
+
+        Each axes' box and its tight box (titles, tick labels, 3-D contents) and
+        the other figure texts: with the readouts in HTML, the band they took
+        in the figure is blank, and is neither encoded nor sent. The crop only
+        grows (it is joined with ``previous``), so that the picture keeps its
+        size in the page while the limits move.
+        """
+        renderer = self.fig.canvas.get_renderer()
+        boxes = []
+        for ax in self.fig.axes:
+            boxes += [ax.bbox, ax.get_tightbbox(renderer)]
+        boxes += [t.get_window_extent(renderer) for t in self.fig.texts if t.get_visible() and t.get_text()]
+        H, W = int(round(self.fig.bbox.height)), int(round(self.fig.bbox.width))
+        if not boxes:
+            return slice(0, H), slice(0, W)
+        x0 = min(b.x0 for b in boxes if b is not None)
+        x1 = max(b.x1 for b in boxes if b is not None)
+        y0 = min(b.y0 for b in boxes if b is not None)
+        y1 = max(b.y1 for b in boxes if b is not None)
+        pad = 4
+        cols = slice(max(0, int(np.floor(x0)) - pad), min(W, int(np.ceil(x1)) + pad))
+        rows = slice(max(0, H - int(np.ceil(y1)) - pad), min(H, H - int(np.floor(y0)) + pad))
+        if previous is not None:
+            rows = slice(min(rows.start, previous[0].start), max(rows.stop, previous[0].stop))
+            cols = slice(min(cols.start, previous[1].start), max(cols.stop, previous[1].stop))
+        return rows, cols
+
+    def _live_pixels_png(self, level=_PNG_LEVEL):
+        rows, cols = self.crop
+        return _encode_png(np.asarray(self.fig.canvas.buffer_rgba())[rows, cols], level)
 
     def live_png(self):
-        """The picture the live view shows now, as PNG bytes (what :attr:`widget` sends)."""
+        """The picture the live view shows now, as PNG bytes (what :attr:`widget` sends).
+
+        The figure cropped to :attr:`crop` and without the readouts, which the
+        view shows in HTML (:meth:`readout_html`).
+        """
         self._live_render()
-        return _encode_png(self.fig.canvas.buffer_rgba())
+        return self._live_pixels_png()
+
+    def readout_html(self):
+        """The readouts (the figure's texts among the artists) as HTML, top to bottom, left to right."""
+        blocks = []
+        for a in sorted(self._readouts.values(), key=lambda t: (-t.get_position()[1], t.get_position()[0])):
+            if a.get_text():
+                colour = to_hex(a.get_color())
+                blocks.append(f'<pre style="margin:0 0 4px 0;line-height:1.25;font-size:12px;color:{colour}">'
+                              f"{html.escape(a.get_text())}</pre>")
+        return "".join(blocks)
 
     def draw(self):
         """Render the figure now (on Agg: into its pixel buffer) and return it."""
@@ -815,8 +958,11 @@ class ApertureExplorer(Explorer):
         (a["focus_line"],) = ax.plot([1, 1], [0, 1], color="tab:red", lw=0.8)
         (a["layers"],) = ax.plot([], [], "o", ms=4, color="tab:orange")
         # Direct labels instead of a legend (a legend is the costliest artist here).
+        # Clipped to the axes (where it always is): an unclipped moving artist
+        # could be anywhere, and every fixed one drawn after it, such as the
+        # two-line key above the axes, would be redrawn with it on each update.
         a["coc_label"] = ax.text(0.99, 0.0, "acceptable ", ha="right", va="bottom", fontsize=10,
-                                 transform=ax.get_yaxis_transform())
+                                 transform=ax.get_yaxis_transform(), clip_on=True)
         ax.text(0.0, 1.02, "blue: defocus, purple: diffraction, black: both;\n"
                 "green: sharp by defocus alone, dark green: sharp", ha="left", va="bottom",
                 fontsize=10, transform=ax.transAxes)
@@ -1150,8 +1296,10 @@ class CameraExplorer(Explorer):
             e = np.zeros((2, 3))
             e[1, i] = self._AXIS_LEN
             ax3.plot(*e.T, color=colour, lw=2)
-            ax3.text(*(1.25 * e[1]), name, color=colour, fontsize=8)
-        ax3.text(-0.3, -0.3, 0.3, "O", ha="right", fontsize=7)
+            # zorder 1, below the lines (texts default to 3): fixed texts drawn
+            # before the moving lines stay in the kept background (_LiveFrame).
+            ax3.text(*(1.25 * e[1]), name, color=colour, fontsize=8, zorder=1)
+        ax3.text(-0.3, -0.3, 0.3, "O", ha="right", fontsize=7, zorder=1)
         ax3.plot(*W[:n_face].T, "o", ms=2, color="tab:purple")
         ax3.plot(*W[n_face:].T, "o", ms=2, color="tab:orange")
         for i, colour in enumerate(("tab:red", "tab:green", "tab:blue")):
@@ -1255,7 +1403,8 @@ def _axes_cross(ax, length, names):
         e = np.zeros((2, 3))
         e[0, i], e[1, i] = -length, length
         ax.plot(*e.T, color="0.6", lw=0.6)
-        ax.text(*(1.05 * e[1]), name, color="0.4", fontsize=7)
+        # Below the lines, so that it stays in the live picture's background (see CameraExplorer).
+        ax.text(*(1.05 * e[1]), name, color="0.4", fontsize=7, zorder=1)
 
 
 def _sphere_wires(radius, n_lat=5, n_lon=8, samples=49):
@@ -1344,7 +1493,12 @@ class RotationExplorer(Explorer):
         for name, (colour, ls) in styles.items():
             (a[name],) = ax.plot([], [], [], color=colour, ls=ls, lw=1.6)
             if name != "arc":
-                a[name + "_label"] = ax.text(0, 0, 0, name.replace("_rotated", "'"), color=colour, fontsize=8)
+                # The vector's name as a marker (a glyph path made once) rather
+                # than a text, which FreeType would lay out and render on every
+                # update: a third of this explorer's live redraw.
+                label = name.replace("_rotated", "'")
+                (a[name + "_label"],) = ax.plot([], [], [], ls="none", marker=f"$\\mathrm{{{label}}}$",
+                                                ms=5 + 2 * len(label), mew=0, color=colour)
         self.ax_vectors = ax
         ball = fig.add_axes([0.5, 0.0, 0.5, 0.8], projection="3d")
         for set_lim in (ball.set_xlim, ball.set_ylim, ball.set_zlim):
@@ -1394,7 +1548,7 @@ class RotationExplorer(Explorer):
                 "u": (np.zeros(3), u), "p_rotated": (np.zeros(3), v["p_rotated"])}
         for name, (start, end) in segs.items():
             a[name].set_data_3d(*np.stack([start, end]).T)
-            a[name + "_label"].set_position_3d(end * 1.08 + 0.02)
+            a[name + "_label"].set_data_3d(*(end[:, None] * 1.08 + 0.06))
         a["arc"].set_data_3d(*v["arc"].T)
         a["axis"].set_data_3d(*np.stack([-1.2 * u, 1.2 * u]).T)
         a["house"].set_data_3d(*v["house"].T)
@@ -1851,6 +2005,9 @@ class BayerExplorer(Explorer):
             ax.set_title(title, fontsize=8)
             a[name] = ax.imshow(blank, interpolation="nearest",
                                    interpolation_stage="data")
+            # The limits stay those of the whole image: a zoomed crop is drawn
+            # magnified over the same frame, so a zoom redraws only the images.
+            ax.set_autoscale_on(False)
             self.axes.append(ax)
         a["label"] = fig.text(0.02, 0.98, "", va="top", fontsize=8, family="monospace")
 
@@ -1880,8 +2037,11 @@ class BayerExplorer(Explorer):
         a["reconstruction"].set_data(np.clip(v["reconstruction"][crop], 0, 1))
         a["error"].set_data(np.clip(4 * v["error"][crop], 0, 1))
         h, w = v["mosaic"][crop].shape
+        H, W = v["mosaic"].shape
+        half = 0.5 * min(W / w, H / h) * np.array([w, h])   # square pixels, centred in the frame
+        centre = (np.array([W, H]) - 1) / 2
         for name in ("mosaic", "reconstruction", "error"):
-            a[name].set_extent((-0.5, w - 0.5, h - 0.5, -0.5))
+            a[name].set_extent((centre[0] - half[0], centre[0] + half[0], centre[1] + half[1], centre[1] - half[1]))
         a["label"].set_text(f"pattern {p['pattern']}  {p['method']}  zoom x{p['zoom']}   PSNR against the "
                             f"3-sensor image: {v['psnr']:.1f} dB\n(grey detail {v['psnr_detail']:.1f} dB, "
                             f"saturated colour edges {v['psnr_colour']:.1f} dB)")

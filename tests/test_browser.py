@@ -30,8 +30,9 @@ NOTEBOOK = REPO / "notebooks" / "02-lens-distortion.ipynb"
 ARTIFACTS = REPO / "test-artifacts"
 
 playwright_sync = pytest.importorskip("playwright.sync_api")
-pytestmark = pytest.mark.skipif(not Path(browser_lab.CHROMIUM).exists(),
-                                reason="chromium is not installed (apt-get install chromium)")
+pytestmark = [pytest.mark.browser, pytest.mark.slow,
+              pytest.mark.skipif(not Path(browser_lab.CHROMIUM).exists(),
+                                 reason="chromium is not installed (apt-get install chromium)")]
 
 
 def _stable_screenshot(locator, mask, tries=20):
@@ -105,14 +106,20 @@ def test_distortion_explorer_in_jupyterlab(tmp_path):
 
 
 # The kernel prints the explorer's k1 and an independent full drawing at its
-# current settings (a fresh explorer, canvas.draw()), base64 PNG.
+# current settings (a fresh explorer, canvas.draw()), without the readout
+# (the live view shows it as HTML) and, inline, cropped as the live picture
+# is; base64 PNG.
 REFERENCE = """
 import base64, numpy as np
 from camcourse import widgets
 ref = widgets.DistortionExplorer(**ex.params)
+ref.artists["label"].set_visible(False)
 ref.fig.canvas.draw()
+pixels = np.asarray(ref.fig.canvas.buffer_rgba())
+if ex._view is not None:
+    pixels = pixels[ex.crop]
 print(repr(float(ex.params["k1"])), ex.updates_drawn)
-print(base64.b64encode(widgets._encode_png(np.asarray(ref.fig.canvas.buffer_rgba()))).decode())
+print(base64.b64encode(widgets._encode_png(np.ascontiguousarray(pixels))).decode())
 ref.close()
 """
 
@@ -156,7 +163,7 @@ def test_drag_ends_on_the_picture_of_the_final_value(tmp_path, backend):
             ref = np.asarray(Image.open(io.BytesIO(base64.b64decode(ref_b64))).convert("RGB"), dtype=int)
             got = np.asarray(Image.open(io.BytesIO(shown)).convert("RGB"), dtype=int)
             start = np.asarray(Image.open(io.BytesIO(first)).convert("RGB"), dtype=int)
-            assert got.shape == ref.shape == (350, 800, 3)
+            assert got.shape == ref.shape and ref.shape[1] >= 700, (got.shape, ref.shape)
             off = (np.abs(got - ref).max(axis=-1) > 16).mean()
             moved = (np.abs(start - ref).max(axis=-1) > 16).mean()
             assert off < 0.002, f"the last picture is not the final value's drawing ({off:.4f} of pixels differ)"

@@ -8,6 +8,7 @@ colour_demosaicing), never with numbers produced by the code under test.
 
 from __future__ import annotations
 
+import html
 import io
 import os
 import subprocess
@@ -82,7 +83,8 @@ def test_in_place_updates_and_widget(cls):
     tree = _artist_tree(ex.fig)
     w = ex.widget
     assert isinstance(w, ipywidgets.VBox) and ex.widget is w
-    assert w.children[-1] is ex._view
+    last = w.children[-1]
+    assert last is ex._view or (isinstance(last, ipywidgets.HBox) and last.children[0] is ex._view)
     assert repr(w) == f"<widget of {ex!r}>" and len(repr(w)) < 300, "the text repr must not carry the PNG"
     png0 = _png_of(ex)
     assert png0.startswith(b"\x89PNG")
@@ -126,9 +128,17 @@ def _pixels(png):
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"), dtype=int)
 
 
-def _full_drawing(cls, params):
-    """An independent full drawing (a fresh explorer, plain canvas.draw()) at ``params``."""
+def _full_drawing(cls, params, readouts=True):
+    """An independent full drawing (a fresh explorer, plain canvas.draw()) at ``params``.
+
+    ``readouts=False``: without the figure texts that are among the explorer's
+    artists (the numbers the live view shows as HTML instead).
+    """
     ref = cls(**params)
+    if not readouts:
+        for text in ref.fig.texts:
+            if any(text is a for a in ref.artists.values()):
+                text.set_visible(False)
     ref.fig.canvas.draw()
     return np.asarray(ref.fig.canvas.buffer_rgba(), dtype=int)
 
@@ -143,22 +153,32 @@ def test_live_picture_is_the_full_drawing_of_the_current_settings(cls):
     """After every control move the picture sent equals a fresh explorer's full drawing at the new settings.
 
     The live picture is redrawn from a kept background; a fixed artist missed,
-    drawn twice or out of order would show here.
+    drawn twice or out of order would show here. It leaves out the readouts
+    (shown as HTML, which must hold their texts) and is cropped to what the
+    figure draws besides them: outside the crop the drawing is blank.
     """
     ex = cls()
     ex.widget  # noqa: B018
-    previous = _full_drawing(cls, ex.params)
+    previous = _full_drawing(cls, ex.params, readouts=False)
     for _, control, value in MOVES[cls]:
         drawn = ex.updates_drawn
         ex._controls[control].value = value
         assert ex.updates_drawn == drawn + 1
         live = _pixels(_png_of(ex))
-        now = _full_drawing(cls, ex.params)
+        now = _full_drawing(cls, ex.params, readouts=False)
         w, h = (ex.fig.get_size_inches() * ex.fig.dpi).round().astype(int)
-        assert live.shape == now.shape == (h, w, 4)
-        assert _off(live, now) < 0.002, (control, _off(live, now))
+        assert now.shape == (h, w, 4)
+        outside = np.ones((h, w), bool)
+        outside[ex.crop] = False
+        assert (now[outside] == 255).all(), f"{control}: the crop cuts off part of the drawing"
+        assert live.shape == now[ex.crop].shape
+        assert _off(live, now[ex.crop]) < 0.002, (control, _off(live, now[ex.crop]))
+        shown = ex._readout_view.value
+        for text in ex.fig.texts:
+            if any(text is a for a in ex.artists.values()):
+                assert html.escape(text.get_text()) in shown, (control, text.get_text())
         if _off(previous, now) > 0.01:   # a move that changes the picture: the live one must follow
-            assert _off(live, previous) > 0.01, control
+            assert _off(live, previous[ex.crop]) > 0.01, control
         previous = now
 
 
@@ -186,7 +206,7 @@ def test_moves_during_an_update_are_coalesced_to_the_latest():
     assert ex._controls["r1"].value == pytest.approx(0.3) and ex._controls["t3"].value == pytest.approx(-11.0)
     np.testing.assert_allclose(ex.params["rotvec"][0], 0.3)
     np.testing.assert_allclose(ex.params["t"], (10.0, -3.0, -11.0))
-    assert _off(_pixels(_png_of(ex)), _full_drawing(CameraExplorer, ex.params)) < 0.002
+    assert _off(_pixels(_png_of(ex)), _full_drawing(CameraExplorer, ex.params, readouts=False)[ex.crop]) < 0.002
 
 
 def test_a_failed_update_leaves_the_coalescing_ready():
@@ -197,6 +217,24 @@ def test_a_failed_update_leaves_the_coalescing_ready():
     assert not ex._busy and ex._pending == {}
     ex._controls["f_number"].value = 11.0
     assert ex.params["f_number"] == pytest.approx(11.0)
+
+
+@pytest.mark.parametrize("alpha", [255, 90])
+def test_png_encoder_round_trips_through_pillow(alpha):
+    """The live pictures' own PNG writer: Pillow reads back the same pixels (RGB when opaque, else RGBA)."""
+    from PIL import Image
+
+    rng = np.random.default_rng(3)
+    rgba = rng.integers(0, 256, (37, 53, 4), dtype=np.uint8)
+    rgba[:20, :30] = (255, 255, 255, 255)          # flat areas, as in a figure
+    rgba[..., 3] = 255
+    rgba[5, 7, 3] = alpha
+    for level in (0, 1, 6):
+        img = Image.open(io.BytesIO(widgets._encode_png(rgba, level)))
+        assert img.mode == ("RGB" if alpha == 255 else "RGBA")
+        np.testing.assert_array_equal(np.asarray(img.convert("RGBA")), rgba)
+    with pytest.raises(ValueError, match=r"pixels must be an \(H, W, 4\) uint8 array"):
+        widgets._encode_png(rgba[..., :3])
 
 
 def test_static_figure_is_complete_after_live_updates():
@@ -259,10 +297,25 @@ def test_ipympl_backend_uses_the_canvas_widget():
         "ex._controls['k1'].value = -0.3\n"
         "assert ex.values['kind'] == 'barrel' and len(sent) == 1 and idle == [], (len(sent), idle)\n"
         "ref = w.DistortionExplorer(k1=-0.3)\n"
+        "ref.artists['label'].set_visible(False)  # shown as HTML beside the canvas\n"
+        "import html\n"
+        "assert html.escape(ex.artists['label'].get_text()) in ex._readout_view.value\n"
         "ref.fig.canvas.draw()\n"
         "full = np.asarray(ref.fig.canvas.buffer_rgba())\n"
         "off = (np.abs(sent[0].astype(int) - full).max(axis=-1) > 16).mean()\n"
         "assert off < 0.002, off\n"
+        "# ipympl's pushed picture (own encoder): the whole one, then only the changed pixels\n"
+        "from PIL import Image\n"
+        "import io\n"
+        "c = ex.fig.canvas\n"
+        "c._png_is_old, c._force_full = True, True\n"
+        "full0 = np.asarray(Image.open(io.BytesIO(c.get_diff_image())).convert('RGBA'))\n"
+        "assert (full0 == np.asarray(c.buffer_rgba())).all()\n"
+        "ex.update(k1=0.25)\n"
+        "c._png_is_old = True\n"
+        "diff = np.asarray(Image.open(io.BytesIO(c.get_diff_image())).convert('RGBA'))\n"
+        "over = np.where(diff[..., 3:] > 0, diff, full0)\n"
+        "assert (over == np.asarray(c.buffer_rgba())).all() and (diff[..., 3] == 0).mean() > 0.5\n"
         "assert plt.fignum_exists(ex.fig.number)\n"
         "ex.close()\n"
         "assert not plt.fignum_exists(ex.fig.number)\n"
