@@ -147,7 +147,7 @@ def kernel_side(pythonpath=None) -> dict:
         run = subprocess.run([sys.executable, "-c", KERNEL_SIDE, str(HERE)], env=env, capture_output=True,
                              text=True, timeout=600, cwd=cwd)
     if run.returncode != 0:
-        raise RuntimeError(run.stderr[-3000:])
+        raise RuntimeError(f"kernel-side timing exited with {run.returncode}:\n{run.stderr[-3000:]}")
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
@@ -174,6 +174,12 @@ def report(kernel: dict, browser: dict, label: str = ""):
           "kernel = one update as the notebook runs it, +draw = bench_widgets' update + canvas.draw())")
 
 
+def _terminated(*_):
+    print("bench_browser: terminated (SIGTERM); stopping the server, kernels and browser", file=sys.stderr,
+          flush=True)
+    sys.exit(143)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pythonpath", help="time the camcourse found in this directory instead")
@@ -183,7 +189,7 @@ def main(argv=None):
     parser.add_argument("--json", help="also write the raw figures to this file")
     args = parser.parse_args(argv if argv is not None else [])
     # A SIGTERM (a timeout) unwinds through the finally blocks that stop the server, kernels and browser.
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:

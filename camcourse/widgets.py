@@ -100,7 +100,7 @@ from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 
-from . import calibration, color, distortion, imaging, optics, rotation, sensor, targets
+from . import calibration, color, distortion, imaging, optics, rotation, scenes, sensor, targets
 from ._validate import (
     DegenerateConfigurationError,
     as_float_array,
@@ -816,39 +816,6 @@ def _log_slider(description, value, lo, hi, fmt=".3g"):
 # §1.1 Aperture, exposure, depth of field
 # --------------------------------------------------------------------------------------
 
-def _bookshelf_scene(shape=(96, 160), seed=0):
-    """A grey bookshelf: vertical books at several depths in front of a far wall (Figure 1(b), (c)).
-
-    Returns the sharp image in [0, 1] and the depth of every pixel (mm), with
-    the distinct depths (the layers for :func:`camcourse.optics.blur_by_depth`).
-    """
-    rng = np.random.default_rng(seed)
-    H, W = shape
-    depths = np.array([700.0, 1000.0, 1400.0, 2000.0, 3000.0, 5000.0, 9000.0])
-    image = np.empty(shape)
-    depth = np.empty(shape)
-    # The far wall: a coarse check so that its blur is visible too.
-    rows, cols = np.mgrid[0:H, 0:W]
-    image[:] = 0.35 + 0.3 * (((rows // 12) + (cols // 12)) % 2)
-    depth[:] = 15000.0
-    edges = np.linspace(0, W, depths.size + 1).round().astype(int)
-    for i, d in enumerate(depths):
-        c0, c1 = edges[i] + 2, edges[i + 1] - 2
-        top = int(rng.integers(8, 30))
-        tone = rng.uniform(0.15, 0.85)
-        book = np.full((H - top, c1 - c0), tone)
-        # "Titles": short stripes across the spine; the focused book gets the
-        # notes' black-and-white vertical stripe instead.
-        stripes = ((np.arange(H - top)[:, None] // 3) % 2 == 0) & (rng.random((H - top, 1)) < 0.5)
-        book = np.where(stripes, 1.0 - tone, book)
-        if i == 3:
-            half = (c1 - c0) // 2
-            book[:, :half], book[:, half:] = 0.05, 0.95
-        image[top:, c0:c1] = book
-        depth[top:, c0:c1] = d
-    return image, depth, depths
-
-
 class ApertureExplorer(Explorer):
     """Aperture, exposure and depth of field of a thin lens (§1.1, Figures 1 and 2).
 
@@ -857,7 +824,8 @@ class ApertureExplorer(Explorer):
     f_number : float in [1, 64]
         ``n = f / a``.
     focus_distance : float in [100, 100000]
-        Distance ``s`` of the plane in focus, mm; must exceed ``focal_length``.
+        Distance ``s`` of the plane in focus, mm; must exceed ``focal_length``
+        (950 by default: the black-and-white book of the scene).
     focal_length : float in [4, 600]
         ``f``, mm.
     coc : float in (0, 1]
@@ -879,8 +847,10 @@ class ApertureExplorer(Explorer):
     green, defocus alone); the Airy disk (purple dashed), the total blur
     :func:`~camcourse.optics.combined_blur` of both (black) and the zone where
     that total stays below ``coc`` (dark green, ``depth_of_field(...,
-    wavelength=...)``: empty once the Airy disk alone exceeds ``coc``); a
-    bookshelf scene rendered with :func:`~camcourse.optics.blur_by_depth`
+    wavelength=...)``: empty once the Airy disk alone exceeds ``coc``); the
+    bookshelf of Figures 1(b) and 1(c) (:func:`camcourse.scenes.bookshelf`,
+    eight books from 0.7 m to 9 m, in grey) rendered with
+    :func:`~camcourse.optics.blur_by_depth`
     (defocus only: the 160-pixel scene's pixels are far larger than the
     Airy disk).
     The scene's framing is kept fixed when the focal length changes (only the
@@ -912,7 +882,7 @@ class ApertureExplorer(Explorer):
 
     figsize = (10.0, 4.4)
 
-    _defaults = {"f_number": 4.0, "focus_distance": 2000.0, "focal_length": 50.0, "coc": 0.03,
+    _defaults = {"f_number": 4.0, "focus_distance": 950.0, "focal_length": 50.0, "coc": 0.03,
                  "reference_f_number": 4.2, "sensor_width": 23.6, "wavelength": optics.GREEN_WAVELENGTH_MM}
     _checks = {
         "f_number": _real("f_number", 1.0, 64.0),
@@ -926,6 +896,17 @@ class ApertureExplorer(Explorer):
     _DEPTH_RANGE = (300.0, 30000.0)
     _MAX_BLUR_PX = 32.0
 
+    @staticmethod
+    def _shelf():
+        """The bookshelf of Figures 1(b) and 1(c) (:func:`camcourse.scenes.bookshelf`), smaller and in grey.
+
+        160 columns of books 18 to 26 columns wide, 0.7 m to 9 m away: eight
+        depth layers, so that an update's blur (one convolution per layer,
+        a third of the cost of RGB in grey) stays near 10 ms.
+        """
+        rgb, depth, book_depths, focus_book = scenes.bookshelf((96, 160), 700.0, 9000.0, (18, 27), seed=0)
+        return rgb @ scenes.LUMA, depth, book_depths, focus_book
+
     def _validate(self, params):
         if params["focus_distance"] <= params["focal_length"]:
             raise ValueError(f"focus_distance must exceed focal_length ({params['focal_length']:g} mm), "
@@ -933,7 +914,7 @@ class ApertureExplorer(Explorer):
         return params
 
     def _build(self):
-        self.scene, self.depth, self.layer_depths = _bookshelf_scene()
+        self.scene, self.depth, self.layer_depths, self.focus_book = self._shelf()
         self.curve_depths = np.geomspace(*self._DEPTH_RANGE, 240)
         fig = self.fig
         ax = fig.add_axes([0.08, 0.12, 0.46, 0.58])
@@ -1765,22 +1746,6 @@ class CalibrationExplorer(Explorer):
 # App. A The sensor
 # --------------------------------------------------------------------------------------
 
-def _test_chart(shape=(96, 160)):
-    """Relative reflectance in [0, 1]: a row of grey patches over a gradient, with fine bars."""
-    H, W = shape
-    rows, cols = np.mgrid[0:H, 0:W]
-    chart = 0.05 + 0.9 * cols / (W - 1) * np.ones((H, 1))
-    n = 8
-    levels = np.geomspace(0.03, 1.0, n)
-    edges = np.linspace(0, W, n + 1).astype(int)
-    for i in range(n):
-        chart[8:40, edges[i] + 2:edges[i + 1] - 2] = levels[i]
-    bars = ((cols // 2) % 2 == 0) & (rows >= 60) & (rows < 84) & (cols >= 20) & (cols < 140)
-    chart[bars] = 0.2
-    chart[(rows >= 60) & (rows < 84) & (cols >= 20) & (cols < 140) & ~bars] = 0.8
-    return chart, (slice(12, 36), slice(edges[5] + 4, edges[6] - 4)), levels[5]
-
-
 class SensorExplorer(Explorer):
     """Exposure time, gain (ISO), aperture and light: the simulated frame (App. A, Figures 9 and 10).
 
@@ -1834,7 +1799,7 @@ class SensorExplorer(Explorer):
 
     def _build(self):
         self.sensor_base = sensor.Sensor()
-        self.chart, self.patch, self.patch_level = _test_chart()
+        self.chart, self.patch, self.patch_level = scenes.grey_chart()
         fig, a = self.fig, self.artists
         ax = fig.add_axes([0.02, 0.08, 0.5, 0.72])
         ax.set_axis_off()
@@ -1925,27 +1890,6 @@ class SensorExplorer(Explorer):
 # App. A Colour: Bayer mosaic and demosaicing
 # --------------------------------------------------------------------------------------
 
-def _colour_scene(shape=(96, 128)):
-    """A colourful test image in [0, 1]: colour bars, a zone plate and diagonal edges."""
-    H, W = shape
-    rows, cols = np.mgrid[0:H, 0:W].astype(float)
-    rgb = np.empty((H, W, 3))
-    bars = np.array([[1, 1, 1], [1, 1, 0], [0, 1, 1], [0, 1, 0], [1, 0, 1], [1, 0, 0], [0, 0, 1], [0, 0, 0]])
-    rgb[:] = 0.1 + 0.8 * bars[np.minimum((cols * 8 / W).astype(int), 7)]
-    # A zone plate: ever finer rings, where a mosaic aliases into false colour.
-    zone = (rows < H / 2)
-    rr = (rows - H / 4) ** 2 + (cols - W / 2) ** 2
-    # Local frequency r / (2 W) cycles per pixel: clean in the middle, up to
-    # the red and blue sampling limit (1/4) at the sides.
-    rgb[zone] = (0.5 + 0.45 * np.cos(np.pi * rr / (2 * W)))[zone][:, None]
-    # Sharp red/cyan diagonal edges: zipper artefacts.
-    diag = (rows >= H / 2) & (cols < W / 3)
-    stripe = (((rows + cols) // 5) % 2 == 0)
-    rgb[diag & stripe] = (0.9, 0.15, 0.15)
-    rgb[diag & ~stripe] = (0.15, 0.8, 0.8)
-    return rgb
-
-
 class BayerExplorer(Explorer):
     """A Bayer mosaic, its demosaicing, and the artefacts against a 3-sensor image (App. A, Figure 11).
 
@@ -1994,7 +1938,7 @@ class BayerExplorer(Explorer):
     _COLOUR = (slice(48, None), slice(None))
 
     def _build(self):
-        self.rgb = _colour_scene()
+        self.rgb = scenes.colour_chart()
         fig, a = self.fig, self.artists
         blank = np.zeros_like(self.rgb)
         titles = ("Bayer mosaic", "demosaiced", "|error| x4 vs 3-sensor")

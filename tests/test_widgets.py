@@ -380,8 +380,10 @@ def test_aperture_stopping_down_sharpens_the_scene():
         img = ex.update(f_number=n).artists["image"].get_array()
         blur.append(float(np.mean(np.abs(np.asarray(img) - ex.scene))))
     assert blur[0] > blur[1] > blur[2]
-    # The focused book (2 m) stays sharp at every aperture.
-    at_focus = ex.depth == 2000.0
+    # The focused book (the striped one, where the default focus lies) stays sharp at every aperture.
+    focus = ex.layer_depths[ex.focus_book]
+    assert focus == pytest.approx(ex.params["focus_distance"], rel=0.01)
+    at_focus = ex.depth == focus
     np.testing.assert_allclose(np.asarray(ex.values["image"])[at_focus][:10], ex.scene[at_focus][:10], atol=0.35)
 
 
