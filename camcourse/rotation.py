@@ -40,7 +40,7 @@ from typing import Literal, overload
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_matrices, as_points
+from ._validate import as_bool, as_matrices, as_points
 
 __all__ = ["skew", "rotvec_to_matrix", "matrix_to_rotvec", "canonical_rotvec", "nearest_rotation"]
 
@@ -159,8 +159,7 @@ def rotvec_to_matrix(r: ArrayLike, *, return_jacobian: bool = False
     >>> dR.shape, bool(np.array_equal(dR[0, :, :, 2], skew([0, 0, 1.0])))   # d R / d r_3 at 0 is (e_3)_x
     ((4, 3, 3, 3), True)
     """
-    if not isinstance(return_jacobian, (bool, np.bool_)):
-        raise ValueError(f"return_jacobian must be True or False, got {return_jacobian!r}")
+    return_jacobian = as_bool(return_jacobian, "return_jacobian")
     r = as_points(r, "r", 3)
     R = _rodrigues(r)
     return (R, _rodrigues_jacobian(r)) if return_jacobian else R

@@ -374,6 +374,7 @@ def test_reprojection_error_closed_form():
         reprojection_error(cam, [[0, 0, -20.0]], [[0, 0.0]])
 
 
+@pytest.mark.slow  # several seconds
 def test_monte_carlo_std_matches_prediction():
     """Empirical spread over 200 noisy repetitions vs the predicted std (Cramer-Rao bound).
 
@@ -611,6 +612,7 @@ def test_calibrate_on_two_plane_target_from_targets_module():
     assert np.all(np.abs(z) < 4.5), z
 
 
+@pytest.mark.slow  # several seconds
 def test_end_to_end_photographs_to_intrinsics():
     """Render checkerboard photographs with a known camera, detect corners, calibrate."""
     W = targets.checkerboard((9, 6), 1.0)

@@ -10,7 +10,6 @@ import tomllib
 from datetime import datetime, timezone
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 from PIL import Image
@@ -22,8 +21,11 @@ from camcourse.rotation import matrix_to_rotvec, rotvec_to_matrix
 from camcourse.targets import checkerboard
 
 REPO = Path(__file__).resolve().parents[1]
-CRIT = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-15)
-RADIAL_FLAGS = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
+# OpenCV's constants by value, so that the tests without OpenCV need not import it
+# (test_opencv_constants_are_the_values_written_here checks them against cv2):
+# TERM_CRITERIA_COUNT + TERM_CRITERIA_EPS, and CALIB_ZERO_TANGENT_DIST | CALIB_FIX_K3.
+CRIT = (1 + 2, 200, 1e-15)
+RADIAL_FLAGS = 8 | 128
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +39,8 @@ def cal(photos):
 
 
 def opencv_calibrate(cal, flags, W=None):
+    import cv2
+
     W = (cal.W if W is None else W).astype(np.float32)
     return cv2.calibrateCameraExtended([W[i] for i in cal.index], [x.astype(np.float32).reshape(-1, 1, 2)
                                        for x in cal.xi], cal.image_size, None, None, flags=flags, criteria=CRIT)
@@ -44,6 +48,8 @@ def opencv_calibrate(cal, flags, W=None):
 
 def opencv_pipeline_rms(images, inner, size, flags, W):
     """OpenCV end to end: findChessboardCorners + cornerSubPix + calibrateCamera."""
+    import cv2
+
     pts = []
     for img in images:
         ok, c = cv2.findChessboardCorners(img, inner)
@@ -73,6 +79,7 @@ def test_sample_set_is_small_licensed_and_package_data():
     assert set(d.iterdir()) <= covered
 
 
+@pytest.mark.cv2
 def test_sample_set_calibrates_like_opencv_on_the_same_corners(cal):
     assert len(cal.names) == 9 and cal.failed == ()
     assert 0.05 < cal.result.rms < 1.0            # a real camera: 0.1-1 px, not the synthetic hundredths
@@ -84,6 +91,7 @@ def test_sample_set_calibrates_like_opencv_on_the_same_corners(cal):
     assert np.abs((ours - theirs) / cal.result.std).max() < 0.01
 
 
+@pytest.mark.cv2
 def test_sample_set_opencv5_model_like_opencv_default_flags(cal):
     five = lab.recalibrate(cal, model="opencv5")
     assert five.model == "opencv5" and five.camera.k.shape == (5,)
@@ -95,6 +103,7 @@ def test_sample_set_opencv5_model_like_opencv_default_flags(cal):
     assert np.abs((ours - theirs) / five.result.std).max() < 0.01
 
 
+@pytest.mark.cv2
 def test_sample_set_rms_no_higher_than_opencvs_own_pipeline(photos, cal):
     rms_cv, n_cv = opencv_pipeline_rms([p.image for p in photos], (9, 6), (640, 480), RADIAL_FLAGS, cal.W)
     assert n_cv == len(cal.names)
@@ -351,7 +360,10 @@ def test_projection_uncertainty_grid_and_errors(cal):
 # --------------------------------------------------------------------------- undistortion
 
 @pytest.mark.parametrize("model", ["radial", "opencv5"])
+@pytest.mark.cv2
 def test_undistortion_map_matches_opencv_init_undistort_rectify_map(cal, model):
+    import cv2
+
     cam = cal.camera if model == "radial" else lab.recalibrate(cal, model="opencv5").camera
     K, dist, _, _ = cam.to_opencv()
     m1, m2 = cv2.initUndistortRectifyMap(K, dist, None, K, cal.image_size, cv2.CV_32FC1)
@@ -361,7 +373,10 @@ def test_undistortion_map_matches_opencv_init_undistort_rectify_map(cal, model):
     np.testing.assert_allclose(mv, m2, atol=2e-3)
 
 
+@pytest.mark.cv2
 def test_undistort_image_matches_cv2_undistort_and_remap(photos, cal):
+    import cv2
+
     cam = cal.camera
     img = photos[0].image
     K, dist, _, _ = cam.to_opencv()
@@ -438,7 +453,10 @@ def test_json_round_trip(tmp_path, cal):
 
 
 @pytest.mark.parametrize("model", ["radial", "opencv5"])
+@pytest.mark.cv2
 def test_opencv_yaml_read_by_cv2_file_storage(tmp_path, cal, model):
+    import cv2
+
     c = cal if model == "radial" else lab.recalibrate(cal, model="opencv5")
     path = calibio.save_opencv_yaml(tmp_path / "cam.yml", c)
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
@@ -459,7 +477,10 @@ def test_opencv_yaml_read_by_cv2_file_storage(tmp_path, cal, model):
     np.testing.assert_array_equal(back.K, K)
 
 
+@pytest.mark.cv2
 def test_load_opencv_yaml_reads_what_cv2_file_storage_writes(tmp_path):
+    import cv2
+
     K = np.array([[530.25, 0, 321.5], [0, 531.125, 239.75], [0, 0, 1]])
     dist = np.array([[-0.29, 0.11, 1e-3, -2e-4, -0.05]])
     path = tmp_path / "opencv.yml"
@@ -508,10 +529,14 @@ def test_plots_draw_what_they_say(photos, cal):
 # --------------------------------------------------------------------------- real sets in ../shared/data
 
 def _grey(path):
+    import cv2
+
     return cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.cv2
+@pytest.mark.slow  # several seconds
 def test_opencv_stereo_set_against_opencv(data_dir, side):
     paths = sorted((data_dir / "opencv_stereo").glob(f"{side}*.jpg"))
     photos = [calibio.read_image(p) for p in paths]
@@ -533,7 +558,11 @@ BOUGUET_CC = (303.13665, 242.56935)
 BOUGUET_KC = (-0.25403, 0.12143, -0.00021, 0.00002)
 
 
+@pytest.mark.cv2
+@pytest.mark.slow  # several seconds
 def test_bouguet_example_against_published_result_and_opencv(data_dir):
+    import cv2
+
     paths = sorted((data_dir / "bouguet_calib_example").glob("Image*.tif"), key=lambda p: int(p.stem[5:]))
     photos = [calibio.read_image(p) for p in paths]
     cal = lab.calibrate_photos(photos, (12, 13), square=30.0)
@@ -552,6 +581,8 @@ def test_bouguet_example_against_published_result_and_opencv(data_dir):
     assert res.rms < 0.3
 
 
+@pytest.mark.cv2
+@pytest.mark.slow  # several seconds
 def test_learning_opencv_set_against_opencv(data_dir):
     paths = sorted((data_dir / "learning_opencv_calibration").glob("IMG_*.jpg"))
     photos = [calibio.read_image(p) for p in paths[:8]]
@@ -562,7 +593,10 @@ def test_learning_opencv_set_against_opencv(data_dir):
     assert 0.05 < cal.result.rms < 1.5
 
 
+@pytest.mark.cv2
 def test_partial_boards_from_the_detector_are_calibrated_with_their_indices(photos, cal, monkeypatch):
+    import cv2
+
     # A stand-in for find_checkerboard_corners(..., partial=True): the full board with the
     # corners left of column 200 hidden (as if cut by the frame), indices into the board.
     from camcourse import features
@@ -596,3 +630,11 @@ def test_partial_mode_without_detector_support_is_a_clear_error(photos, monkeypa
     monkeypatch.setattr(lab, "_DETECTIONS", {})
     found, failed = lab.detect_corners(photos[:1], (9, 6), partial=True)
     assert found == [] and "partial=True needs a find_checkerboard_corners with a partial mode" in failed[0][1]
+
+
+@pytest.mark.cv2
+def test_opencv_constants_are_the_values_written_here():
+    import cv2
+
+    assert CRIT[0] == cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS
+    assert RADIAL_FLAGS == cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3

@@ -7,6 +7,40 @@ gradient ``J^T e``. The normal matrix is an object with a small interface
 matrix (:class:`_DenseNormal`) and a multi-view problem's block-arrow matrix
 (:class:`_ArrowNormal`, solved by a Schur complement) share one iteration.
 
+Why not ``scipy.optimize.least_squares``
+----------------------------------------
+scipy's ``method="lm"`` (MINPACK) reaches the same optimum (the tests
+``test_calibrate*_reaches_the_optimum_of_scipy_least_squares_lm`` check it), so
+the reason is cost, and it is measured by ``benchmarks/bench_calibration.py``,
+which runs both from the same start with the same analytic Jacobian and the
+same tolerances (MINPACK with its own column scaling, ``x_scale="jac"``):
+
+=====================================  ==========  ===================  =====
+problem                                camcourse   least_squares "lm"   ratio
+=====================================  ==========  ===================  =====
+1 view, 432 points (12 parameters)     27.3 ms     39.0 ms              0.70
+20 views x 156 corners (126 params)    133 ms      2380 ms              0.06
+=====================================  ==========  ===================  =====
+
+(2026-12-18, on the project's shared 2-core machine under load at ``nice
+15``: absolute times are about four times those of a quiet machine, where
+issue 14 measured 7.1 ms against 9.1 ms and 104 ms against about 1 s; the
+ratios are what carries over. Both reach the same rms to 12 digits and
+parameters within 3e-7 standard deviations of each other.)
+
+For one view the gain is modest: MINPACK factorizes the 864 x 12 Jacobian by
+QR at every iteration, camcourse solves a 12 x 12 system with ``J^T J`` it
+has formed once per accepted step, and it evaluates the Jacobian together
+with the trial residual (most steps are accepted). For many views the gain is
+structural: ``least_squares`` sees a dense 6240 x 126 Jacobian (its sparse
+``trf`` variant drops MINPACK's damping for a trust region and an iterative
+solver), while each view's extrinsics here meet only the shared intrinsics,
+so ``J^T J`` is block-arrow and the Schur complement of :class:`_ArrowNormal`
+reduces every step to twenty 6 x 6 inversions and one 6 x 6 solve. The solver
+also knows the model's domain (a point behind the camera, a scale ``s <= 0``:
+``evaluate`` returns None and the step is rejected), which ``least_squares``
+cannot be told, and tells a stall on that boundary from a minimum.
+
 References
 ----------
 .. [1] K. Madsen, H. B. Nielsen, O. Tingleff, "Methods for non-linear least

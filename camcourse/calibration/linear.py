@@ -141,13 +141,22 @@ def dlt_matrix(W, xi):
            [  0,   0,   0,   0,   1,   2,   3,   1, -20, -40, -60, -20]])
     """
     W, xi = _check_pair(W, xi)
-    N = W.shape[0]
-    w = np.concatenate([W, np.ones((N, 1))], axis=1)
-    Q = np.zeros((N, 2, 12))
-    Q[:, 0, 0:4] = w
-    Q[:, 1, 4:8] = w
-    Q[:, :, 8:12] = -xi[:, :, None] * w[:, None, :]
-    return Q.reshape(2 * N, 12)
+    return _dlt_rows(W, xi)
+
+
+def _dlt_rows(P, xi):
+    """The two rows ``[w^T, 0^T, -xi_1 w^T]``, ``[0^T, w^T, -xi_2 w^T]`` per point, ``w = [P_n; 1]``.
+
+    ``P`` (N, d): world points for the camera matrix of Appendix C (d = 3,
+    12 columns), plane coordinates for a homography (d = 2, 9 columns).
+    """
+    N, m = P.shape[0], P.shape[1] + 1
+    w = np.concatenate([P, np.ones((N, 1))], axis=1)
+    Q = np.zeros((N, 2, 3 * m))
+    Q[:, 0, 0:m] = w
+    Q[:, 1, m:2 * m] = w
+    Q[:, :, 2 * m:] = -xi[:, :, None] * w[:, None, :]
+    return Q.reshape(2 * N, 3 * m)
 
 
 def _unpack(q):

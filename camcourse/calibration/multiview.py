@@ -26,9 +26,7 @@ __all__ = ["calibrate_views"]
 
 def _as_views(W_views, xi_views):
     """Lists of (N_v, 3) and (N_v, 2) arrays; a single 2-D W is shared by all views."""
-    if isinstance(xi_views, np.ndarray) and xi_views.ndim == 3:
-        xi_list = list(xi_views)
-    elif isinstance(xi_views, (list, tuple)):
+    if (isinstance(xi_views, np.ndarray) and xi_views.ndim == 3) or isinstance(xi_views, (list, tuple)):
         xi_list = list(xi_views)
     else:
         shape = getattr(np.asarray(xi_views, dtype=object), "shape", ())
@@ -40,9 +38,7 @@ def _as_views(W_views, xi_views):
     xi_list = [as_points(x, f"xi_views[{v}]", 2, batch=False) for v, x in enumerate(xi_list)]
     if isinstance(W_views, np.ndarray) and W_views.ndim == 2:
         W_list = [W_views] * V
-    elif isinstance(W_views, np.ndarray) and W_views.ndim == 3:
-        W_list = list(W_views)
-    elif isinstance(W_views, (list, tuple)):
+    elif (isinstance(W_views, np.ndarray) and W_views.ndim == 3) or isinstance(W_views, (list, tuple)):
         W_list = list(W_views)
     else:
         raise ValueError("W_views must be an (N, 3) array shared by all views, a (V, N, 3) array "

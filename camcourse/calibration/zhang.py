@@ -21,6 +21,7 @@ from ..camera import Camera
 from ..rotation import nearest_rotation
 from .linear import (
     _RANK_RTOL,
+    _dlt_rows,
     _is_planar,
     _smallest_singular,
     hartley_normalization,
@@ -137,17 +138,18 @@ def _homography(uv, xi, name):
     except DegenerateConfigurationError:
         raise DegenerateConfigurationError(
             f"{name}: its pixel points (xi_views) all coincide; they cannot determine a homography") from None
-    N = uv.shape[0]
-    w = np.concatenate([un, np.ones((N, 1))], axis=1)
-    L = np.zeros((N, 2, 9))
-    L[:, 0, 0:3] = w
-    L[:, 1, 3:6] = w
-    L[:, :, 6:9] = -xn[:, :, None] * w[:, None, :]
-    sing, Vt = _smallest_singular(L.reshape(2 * N, 9))
+    sing, Vt = _smallest_singular(_dlt_rows(un, xn))
     if sing[-2] <= _RANK_RTOL * sing[0]:
         raise DegenerateConfigurationError(
             f"{name}: the homography is not determined (the target points are collinear)")
     return np.linalg.solve(Tx, Vt[-1].reshape(3, 3) @ Tu)
+
+
+def _zhang_row(H, i, j):
+    """``h_i^T B h_j`` as a row acting on ``b = (B11, B22, B13, B23, B33)`` (zero skew)."""
+    hi, hj = H[:, i], H[:, j]
+    return np.array([hi[0] * hj[0], hi[1] * hj[1], hi[2] * hj[0] + hi[0] * hj[2],
+                     hi[2] * hj[1] + hi[1] * hj[2], hi[2] * hj[2]])
 
 
 def _zhang_intrinsics(Hs, xi_all):
@@ -167,12 +169,7 @@ def _zhang_intrinsics(Hs, xi_all):
     for H in Hs:
         Hn = Nx @ H
         Hn = Hn / np.linalg.norm(Hn)
-
-        def v(i, j):
-            hi, hj = Hn[:, i], Hn[:, j]
-            return np.array([hi[0] * hj[0], hi[1] * hj[1], hi[2] * hj[0] + hi[0] * hj[2],
-                             hi[2] * hj[1] + hi[1] * hj[2], hi[2] * hj[2]])
-        rows += [v(0, 1), v(0, 0) - v(1, 1)]
+        rows += [_zhang_row(Hn, 0, 1), _zhang_row(Hn, 0, 0) - _zhang_row(Hn, 1, 1)]
     _, sing, Vt = np.linalg.svd(np.array(rows))
     if sing[-2] <= 1e-9 * sing[0]:
         raise DegenerateConfigurationError(
