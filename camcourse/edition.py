@@ -213,8 +213,12 @@ def build_student_edition(root: PathLike, dest: PathLike, library: bool = True) 
     Raises
     ------
     ValueError
-        If ``root`` holds no course (no ``notebooks/``) or ``dest`` is not empty.
+        If ``root`` holds no course (no ``notebooks/``), ``dest`` is not empty, or
+        ``library`` is not a bool.
     """
+    # as _validate.as_bool, spelled out: setup.py loads this file alone, outside the package
+    if not isinstance(library, bool):
+        raise ValueError(f"library must be True or False, got {library!r}")
     root, dest = Path(root).resolve(), Path(dest)
     if not (root / "notebooks").is_dir():
         raise ValueError(f"root must be a course folder with notebooks/, {str(root)!r} has none")

@@ -160,3 +160,12 @@ def test_grade_exits_non_zero_only_on_a_grader_error(monkeypatch, tmp_path, caps
     args = build_parser().parse_args(["grade", str(tmp_path)])
     assert batch.grade_main(args) == code
     assert "could not be graded normally" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("flag", [0, "no", None])
+def test_student_edition_library_flag_must_be_a_bool(tmp_path, flag):
+    from camcourse.edition import build_student_edition
+
+    with pytest.raises(ValueError, match=r"^library must be True or False, got "):
+        build_student_edition(Path(__file__).resolve().parents[1], tmp_path / "out", library=flag)
+    assert not (tmp_path / "out").exists()         # refused before anything is written
