@@ -336,7 +336,7 @@ class Camera:
         return np.concatenate([self.rotvec, self.t, self.pi, self.s, self.k])
 
     @classmethod
-    def from_vector(cls, p: ArrayLike) -> "Camera":
+    def from_vector(cls, p: ArrayLike) -> Camera:
         """Inverse of :meth:`to_vector`: the camera of a 12-vector ``p`` (§2.1, eq. (3)).
 
         Parameters
@@ -399,7 +399,7 @@ class Camera:
 
     @classmethod
     def from_opencv(cls, K: ArrayLike, dist: ArrayLike | None, rvec: ArrayLike,
-                    tvec: ArrayLike) -> "Camera":
+                    tvec: ArrayLike) -> Camera:
         """Build a camera from OpenCV's ``(K, dist, rvec, tvec)``.
 
         Parameters
@@ -452,7 +452,7 @@ class Camera:
 
     @classmethod
     def from_matrix(cls, R: ArrayLike, t: ArrayLike, pi: ArrayLike, s: ArrayLike,
-                    k: ArrayLike = (0.0, 0.0)) -> "Camera":
+                    k: ArrayLike = (0.0, 0.0)) -> Camera:
         """Build a camera from a rotation matrix instead of a rotation vector.
 
         ``R`` is converted with :func:`camcourse.rotation.matrix_to_rotvec`

@@ -25,8 +25,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import (as_camera, as_float_array, as_int_in_range, as_int_pair, as_positive_scalar, as_rng,
-                        as_scalar_in_range, as_vector)
+from ._validate import (
+    as_camera,
+    as_float_array,
+    as_int_in_range,
+    as_int_pair,
+    as_positive_scalar,
+    as_rng,
+    as_scalar_in_range,
+    as_vector,
+)
 from .camera import Camera
 from .distortion import max_radius, radial_factor
 from .optics import defocus as _defocus

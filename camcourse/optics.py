@@ -54,8 +54,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage, signal, special
 
-from ._validate import (as_finite_scalar, as_float_array, as_int_at_least, as_positive, as_positive_scalar,
-                        broadcast_shape)
+from ._validate import (
+    as_finite_scalar,
+    as_float_array,
+    as_int_at_least,
+    as_positive,
+    as_positive_scalar,
+    broadcast_shape,
+)
 
 __all__ = [
     "f_number",

@@ -24,7 +24,6 @@ electrons (e-), outputs are digital numbers (DN). Conventions for arrays are in
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np

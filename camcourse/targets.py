@@ -290,7 +290,7 @@ class Target:
             raise ValueError(f"planes must be a non-empty sequence of TargetPlane, got {self.planes!r}")
 
     @classmethod
-    def checkerboard(cls, inner_corners=(9, 6), square=1.0, margin=None) -> "Target":
+    def checkerboard(cls, inner_corners=(9, 6), square=1.0, margin=None) -> Target:
         """A flat checkerboard; ``points`` is :func:`checkerboard`.
 
         The board has ``(cols + 1) x (rows + 1)`` cells; the cell diagonally
@@ -328,7 +328,7 @@ class Target:
         return cls(checkerboard((cols, rows), square), (plane,), "checkerboard", (cols, rows))
 
     @classmethod
-    def two_plane(cls, inner_corners=(9, 6), square=1.0, margin=None) -> "Target":
+    def two_plane(cls, inner_corners=(9, 6), square=1.0, margin=None) -> Target:
         """Two checkerboards at a right angle; ``points`` is :func:`two_plane_target`.
 
         Face 0 (``z = 0``) and face 1 (``x = 0``) meet along the y axis with no
@@ -371,7 +371,7 @@ class Target:
         return cls(two_plane_target((cols, rows), square), (floor, wall), "two_plane", (cols, rows))
 
     @classmethod
-    def circle_grid(cls, grid=(7, 5), spacing=1.0, radius=0.3, margin=None) -> "Target":
+    def circle_grid(cls, grid=(7, 5), spacing=1.0, radius=0.3, margin=None) -> Target:
         """A flat grid of dark circles; ``points`` are the centres of :func:`circle_grid`.
 
         Parameters

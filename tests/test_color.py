@@ -29,10 +29,11 @@ with warnings.catch_warnings():
         mosaicing_CFA_Bayer,
     )
 np.set_printoptions(**_printoptions)
-from skimage import data
-from skimage.metrics import peak_signal_noise_ratio
+# imported after the print options are restored (colour-demosaicing changes them on import)
+from skimage import data  # noqa: E402
+from skimage.metrics import peak_signal_noise_ratio  # noqa: E402
 
-from camcourse.color import (
+from camcourse.color import (  # noqa: E402
     PATTERNS,
     bayer_capture,
     bayer_masks,
@@ -42,7 +43,7 @@ from camcourse.color import (
     psnr,
     three_sensor_capture,
 )
-from camcourse.sensor import Sensor
+from camcourse.sensor import Sensor  # noqa: E402
 
 DEMOSAICERS = [demosaic_bilinear, demosaic_malvar]
 SHAPES = [(24, 30), (23, 31), (2, 2), (3, 5)]

@@ -5,9 +5,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from camcourse.targets import (CheckerPlane, CirclePlane, Target, TargetPlane, checkerboard,
-                               circle_grid, two_plane_target)
-
+from camcourse.targets import (
+    CheckerPlane,
+    CirclePlane,
+    Target,
+    TargetPlane,
+    checkerboard,
+    circle_grid,
+    two_plane_target,
+)
 
 # --- checkerboard -----------------------------------------------------------------------
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import ast
 import operator
-from fractions import Fraction
 from decimal import Decimal
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np

@@ -32,8 +32,13 @@ from ._geometry import BARREL_K as BARREL_K
 from ._geometry import PINCUSHION_K as PINCUSHION_K
 from ._geometry import figure_3_distortion_grids, figure_4_reference_systems, figure_6_targets, figure_7_ellipse_centre
 from ._lens import figure_1a_focusing, figure_1bc_aperture_scene, figure_2_shallow_dof
-from ._pixels import (figure_8_gamma, figure_9_iso_noise, figure_10_sensor_model, figure_11a_beam_splitter,
-                      figure_11b_bayer)
+from ._pixels import (
+    figure_8_gamma,
+    figure_9_iso_noise,
+    figure_10_sensor_model,
+    figure_11a_beam_splitter,
+    figure_11b_bayer,
+)
 from ._rotations import figure_12_half_open_ball, figure_13_rodrigues_vectors, half_open_ball_samples, rodrigues_vectors
 from ._save import rc_params, save_figures
 from ._style import SEED as SEED

@@ -11,8 +11,8 @@ import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from .. import camera as _camera
-from .. import features, imaging, targets
 from .. import distortion as _distortion
+from .. import features, imaging, targets
 from ._style import _equal_3d, _figure, _pt
 
 

@@ -15,7 +15,6 @@ import numpy as np
 
 from ._style import _DPI
 
-
 # Nothing that changes between runs or machines goes into the files.
 _METADATA = {"png": {"Software": None}, "svg": {"Date": None, "Creator": None}}
 _RC = {"svg.hashsalt": "camcourse", "figure.dpi": _DPI, "savefig.dpi": _DPI, "path.simplify": True}

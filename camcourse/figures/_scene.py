@@ -13,7 +13,6 @@ from .. import optics as _optics
 from .. import scenes as _scenes
 from ._style import SEED
 
-
 # The Nikon D200 sensor width of §1.2, in mm: the synthetic photographs of
 # Figures 1 and 2 are this wide, so a blur circle in mm maps to pixels by it.
 _D200_SENSOR_WIDTH = 23.6

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from matplotlib.figure import Figure
 
-
 # Seed of every random draw in the figures (scene textures, sensor noise).
 SEED = 20210322
 
