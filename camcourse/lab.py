@@ -41,7 +41,8 @@ import numpy as np
 from . import calibio
 from ._validate import as_camera, as_float_array
 from .calibration import calibrate_views
-from .distortion import _distort5_jac, _radial_fold_u, max_radius
+from .calibration.uncertainty import _joint_covariance
+from .distortion import _distort, _distort5, _distort5_jac, _radial_fold_u, max_radius
 from .rotation import rotvec_to_matrix
 from .targets import checkerboard
 
@@ -534,47 +535,12 @@ def _intrinsic_jacobian(camera, x):
     return J
 
 
-def _full_covariance(result, W_views):
-    """Covariance of all free parameters (intrinsics, then 6 per view) of a multi-view fit.
-
-    ``sigma^2 (J^T J)^-1`` at the optimum (§2.2, as in :func:`camcourse.calibration.calibrate`),
-    with ``J`` the analytic Jacobian over every view; coefficients held fixed
-    (zero standard deviation in ``result.std``) are left out.
-    """
-    from .calibration.model import _project_jac
-
-    cams = result.cameras
-    nk = cams[0].k.size
-    kfree = np.flatnonzero(np.asarray(result.std[4:]) > 0)
-    icols = np.r_[6:10, 10 + kfree]
-    ni, V = icols.size, len(cams)
-    rows, resid = [], []
-    for v, (cam, W) in enumerate(zip(cams, W_views)):
-        R, dR = rotvec_to_matrix(cam.rotvec, return_jacobian=True)
-        xi, _, J = _project_jac(W[None], R[None], dR[None], cam.t[None], cam.pi, cam.s, cam.k)
-        J = J[0].reshape(-1, 10 + nk)
-        block = np.zeros((J.shape[0], ni + 6 * V))
-        block[:, :ni] = J[:, icols]
-        block[:, ni + 6 * v:ni + 6 * v + 6] = J[:, 0:6]
-        rows.append(block)
-    J = np.concatenate(rows)
-    e = np.concatenate([np.ravel(r) for r in result.residuals])
-    dof = J.shape[0] - J.shape[1]
-    q = np.sqrt(np.einsum("ij,ij->j", J, J))
-    A = (J / q).T @ (J / q)
-    cov = np.linalg.inv(A) / q[:, None] / q[None, :] * (float(e @ e) / dof if dof > 0 else np.nan)
-    return cov, ni, kfree
-
-
 def _projected_through_boards(result, theta, ni, kfree, X_views):
     """Mean over views of the pixel where the boards' copies of a point land, with parameters + theta.
 
     ``X_views[v]`` (..., 3) are the camera-frame points expressed in view
     ``v``'s board frame (as directions when the distance is infinite).
     """
-    from .distortion import _distort, _distort5
-    from .rotation import rotvec_to_matrix
-
     cam0 = result.cameras[0]
     pi = cam0.pi + theta[0:2]
     s = cam0.s + theta[2:4]
@@ -687,7 +653,7 @@ def projection_uncertainty(cal, step=16, distance=None, method="boards"):
     else:
         if W_views is None:
             raise ValueError("method='boards' needs the views' board points (W_views)")
-        cov, ni, kfree = _full_covariance(result, W_views)
+        cov, ni, kfree = _joint_covariance(result, W_views)
         ray = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1)
         X_views = []
         for c in result.cameras:

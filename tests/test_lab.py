@@ -16,6 +16,7 @@ from PIL import Image
 
 from camcourse import calibio, lab
 from camcourse.calibration import calibrate_views
+from camcourse.calibration.uncertainty import _joint_covariance
 from camcourse.camera import Camera
 from camcourse.rotation import matrix_to_rotvec, rotvec_to_matrix
 from camcourse.targets import checkerboard
@@ -336,7 +337,7 @@ def test_projection_uncertainty_matches_monte_carlo():
 
 
 def test_full_covariance_agrees_with_calibrate_views(cal):
-    cov, ni, kfree = lab._full_covariance(cal.result, [cal.W[i] for i in cal.index])
+    cov, ni, kfree = _joint_covariance(cal.result, [cal.W[i] for i in cal.index])
     assert cov.shape == (6 + 6 * 9, 6 + 6 * 9) and ni == 6
     np.testing.assert_allclose(cov[:ni, :ni], cal.result.covariance, rtol=1e-6, atol=1e-14)
 

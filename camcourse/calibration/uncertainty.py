@@ -3,7 +3,9 @@
 The fits of :mod:`.nonlinear` and :mod:`.multiview` report the covariance of
 their estimate from the normal matrix at the optimum and the residual
 variance; :func:`cramer_rao_bound` gives the covariance no unbiased estimator
-can beat, for a known camera and noise level.
+can beat, for a known camera and noise level. The joint covariance of a
+multi-view fit's intrinsics and extrinsics is what
+:func:`camcourse.lab.projection_uncertainty` pushes through the projection.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from .._validate import (
     as_points,
     as_positive_scalar,
 )
+from ..rotation import rotvec_to_matrix
 from ._lm import _DenseNormal
-from .model import projection_jacobian
+from .model import _project_jac, projection_jacobian
 
 __all__ = ["cramer_rao_bound"]
 
@@ -43,6 +46,44 @@ def _covariance(block_inverse, sigma2, index, size):
     cov = np.zeros((size, size))
     cov[np.ix_(index, index)] = sigma2 * block_inverse
     return cov
+
+
+def _joint_covariance(result, W_views):
+    """Covariance of all free parameters (intrinsics, then 6 per view) of a :class:`MultiViewResult`.
+
+    ``sigma^2 (J^T J)^-1`` at the optimum (§2.2), as :func:`calibrate_views`
+    reports for the intrinsics, but with the extrinsics kept rather than
+    marginalized out (the projection uncertainty of :mod:`camcourse.lab`
+    needs their correlation with the intrinsics). ``J`` is the analytic
+    Jacobian over every view, ``W_views`` each view's target points;
+    coefficients held fixed (zero in ``result.std``) are left out.
+
+    Returns
+    -------
+    cov : (ni + 6 V, ni + 6 V) ndarray
+    ni : int
+        Number of free intrinsics (``pi``, ``s`` and the free ``k``), first in ``cov``.
+    kfree : ndarray of int
+        Which entries of ``k`` are free.
+    """
+    cams = result.cameras
+    nk = cams[0].k.size
+    kfree = np.flatnonzero(np.asarray(result.std[4:]) > 0)
+    icols = np.r_[6:10, 10 + kfree]
+    ni, V = icols.size, len(cams)
+    rows = []
+    for v, (cam, W) in enumerate(zip(cams, W_views)):
+        R, dR = rotvec_to_matrix(cam.rotvec, return_jacobian=True)
+        J = _project_jac(W[None], R[None], dR[None], cam.t[None], cam.pi, cam.s, cam.k)[2][0].reshape(-1, 10 + nk)
+        block = np.zeros((J.shape[0], ni + 6 * V))
+        block[:, :ni] = J[:, icols]
+        block[:, ni + 6 * v:ni + 6 * v + 6] = J[:, 0:6]
+        rows.append(block)
+    J = np.concatenate(rows)
+    e = np.concatenate([np.ravel(r) for r in result.residuals])
+    cov = _covariance(_DenseNormal(J.T @ J).inverse(), _sigma2(float(e @ e), J.shape[0], J.shape[1]),
+                      np.arange(J.shape[1]), J.shape[1])
+    return cov, ni, kfree
 
 
 def cramer_rao_bound(camera, W, sigma, distortion=True):
