@@ -343,7 +343,7 @@ def test_bad_policy_arguments_fail_before_grading(tmp_path, fake_sandbox):
     _write(tmp_path / "subs" / "ada.ipynb", _nb())
     with pytest.raises(ValueError, match="deadline of 02-rotations must be an ISO date-time"):
         grade_submissions([tmp_path / "subs"], outdir=tmp_path, deadlines={"02-rotations": "friday"}, **quiet())
-    with pytest.raises(ValueError, match=r"late_penalty must be a percentage per day in \[0, 100\]"):
+    with pytest.raises(ValueError, match=r"late_penalty \(percent per day\) must be in \[0, 100\], got -5"):
         grade_submissions([tmp_path / "subs"], outdir=tmp_path, late_penalty=-5, **quiet())
     assert fake_sandbox == [] and not (tmp_path / "gradebook.csv").exists()
 

@@ -465,8 +465,15 @@ def test_collect_submissions_rejects_duplicates_and_missing(tmp_path):
     (tmp_path / "empty" / ".ipynb_checkpoints" / "x-checkpoint.ipynb").write_text("{}")
     with pytest.raises(ValueError, match="no .ipynb submissions"):
         collect_submissions([tmp_path / "empty"])
-    with pytest.raises(ValueError, match="jobs must be >= 1"):
-        grade_submissions([tmp_path / "a"], tmp_path / "g.csv", jobs=0)
+    bad = [({"jobs": 0}, "jobs must be an integer >= 1, got 0"), ({"jobs": 2.0}, "jobs must be an integer"),
+           ({"jobs": True}, "jobs must be an integer"), ({"timeout": 0}, "timeout must be > 0"),
+           ({"timeout": float("nan")}, "timeout must be finite"), ({"memory_gb": -1}, "memory_gb must be > 0"),
+           ({"budget": 0}, "budget must be > 0"), ({"keep_going": "no"}, "keep_going must be True or False"),
+           ({"force": 1}, "force must be True or False")]
+    for kwargs, message in bad:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            grade_submissions([tmp_path / "a"], tmp_path / "g.csv", progress=False, **kwargs)
+    assert not (tmp_path / "g.csv").exists()
 
 
 def test_sandbox_files_round_trip(tmp_path):
@@ -716,3 +723,14 @@ def test_batch_names_what_could_not_be_graded(graded_batch):
     assert f"{len(bad)} could not be graded normally:" in out
     for student in bad:
         assert f"  {student}: {rows[student]['status']}" in out
+
+
+def test_slot_users_are_distinct_unprivileged_ids():
+    from camcourse.grading.sandbox import slot_user
+
+    users = [slot_user("65534:65534", s) for s in range(4)]
+    assert len(set(users)) == 4 and all(int(u.split(":")[0]) > 0 for u in users)
+    for slot, message in [(-1, "slot must be an integer >= 0"), (1.0, "slot must be an integer"),
+                          (3, "slot must leave an unprivileged id below 3:3")]:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            slot_user("3:3" if slot == 3 else "65534:65534", slot)

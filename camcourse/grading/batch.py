@@ -50,6 +50,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
+from .. import _validate as v
 from . import sandbox
 from ._files import csv_safe, fmt_number as _num
 from .gradebook import load_policy, render_gradebook
@@ -193,17 +194,16 @@ def _default_secret(seed):
     return hashlib.sha256(f"camcourse fixed seed {int(seed)}".encode()).digest()
 
 
-def _check_options(jobs, timeout, memory_gb, late_penalty, deadlines) -> None:
-    if jobs < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs}")
-    if timeout <= 0:
-        raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
-    if memory_gb <= 0:
-        raise ValueError(f"memory_gb must be > 0, got {memory_gb}")
-    if not 0 <= late_penalty <= 100:
-        raise ValueError(f"late_penalty must be a percentage per day in [0, 100], got {late_penalty}")
+def _check_options(jobs, timeout, memory_gb, late_penalty, deadlines, flags: dict) -> tuple:
+    """The numeric options checked (``(jobs, timeout, memory_gb, late_penalty)``), before any grading."""
+    checked = (v.as_int_at_least(jobs, 1, "jobs"), v.as_positive_scalar(timeout, "timeout"),
+               v.as_positive_scalar(memory_gb, "memory_gb"),
+               v.as_scalar_in_range(late_penalty, "late_penalty (percent per day)", 0, 100))
+    for name, value in flags.items():
+        v.as_bool(value, name)
     if deadlines:
         load_policy(None, deadlines)        # a malformed deadline fails before any grading
+    return checked
 
 
 def _read_submissions(paths, only) -> tuple:
@@ -415,7 +415,11 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
     from tqdm.auto import tqdm
 
     say = log or (lambda msg: tqdm.write(msg, file=sys.stderr))
-    _check_options(jobs, timeout, memory_gb, late_penalty, deadlines)
+    jobs, timeout, memory_gb, late_penalty = _check_options(
+        jobs, timeout, memory_gb, late_penalty, deadlines,
+        {"progress": progress, "force": force, "keep_going": keep_going, "allow_unsafe": allow_unsafe})
+    if budget is not None:
+        budget = v.as_positive_scalar(budget, "budget")
     output = Path(output).absolute() if output else None
     outdir = Path(outdir).absolute() if outdir else (output.parent if output else Path.cwd())
     feedback_dir = Path(feedback).absolute() if feedback else None

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _validate as v
+
 __all__ = ["QuestionRun", "write_inputs", "read_outputs", "DEFAULT_MAX_ELEMENTS"]
 
 #: Output elements read back per question (over all its hidden inputs) unless the caller says otherwise.
@@ -147,8 +149,7 @@ def read_outputs(tmp: Path, qid: str, n_cases: int, n_outputs: int,
     grader's memory stays bounded by that cap whatever the kernel writes.
     A member that fails a check fails its input with a ``"format: ..."`` status.
     """
-    if max_elements < 1:
-        raise ValueError(f"max_elements must be >= 1, got {max_elements}")
+    max_elements = v.as_int_at_least(max_elements, 1, "max_elements")
     status_path, npz_path = Path(tmp) / f"answers_{qid}.json", Path(tmp) / f"answers_{qid}.npz"
     try:
         statuses = json.loads(_read_regular(status_path, 2**20))

@@ -14,6 +14,8 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from .. import _validate as v
+
 __all__ = ["KernelLimits", "MAX_KERNELS", "TMPFS_BYTES", "SHM_BYTES", "MAX_PROCESSES", "is_root",
            "slot_user", "kill_user_processes", "kill_all", "track_group", "kill_group"]
 
@@ -68,8 +70,9 @@ def slot_user(base: str | None, slot: int) -> str | None:
     """
     if base is None:
         return None
-    uid, gid = (int(v) for v in base.split(":"))
-    if slot < 0 or uid - slot <= 0 or gid - slot <= 0:
+    uid, gid = (int(part) for part in base.split(":"))
+    slot = v.as_int_at_least(slot, 0, "slot")
+    if uid - slot <= 0 or gid - slot <= 0:
         raise ValueError(f"slot must leave an unprivileged id below {base}, got {slot}")
     return f"{uid - slot}:{gid - slot}"
 
