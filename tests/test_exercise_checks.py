@@ -19,14 +19,12 @@ intrinsics, the damped step).
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import io
 from pathlib import Path
 
 import nbformat
 import numpy as np
 import pytest
+from exercise_sources import source_namespace
 
 from camcourse.grading import registry, run_checks
 from camcourse.grading.registry import (EXERCISES, QUESTIONS, WRITTEN, Case, normalize_output,
@@ -39,17 +37,7 @@ STUDENT = ROOT / "exercises"
 SEEDS = (101, 202)
 
 
-
-@functools.lru_cache(maxsize=None)
-def source(exercise: str) -> dict:
-    """The namespace of an instructor source after running all its code cells."""
-    nb = nbformat.read(SOURCES / f"{exercise}.ipynb", as_version=4)
-    ns: dict = {}
-    with contextlib.redirect_stdout(io.StringIO()):
-        for cell in nb.cells:
-            if cell.cell_type == "code":
-                exec(compile(cell.source, exercise, "exec"), ns)
-    return ns
+source = source_namespace
 
 
 def sol(qid: str):

@@ -9,7 +9,6 @@ running the grader.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
 import io
@@ -25,6 +24,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
+from exercise_sources import source_namespace
 
 from camcourse.grading import check, registry, run_checks
 from camcourse.grading.batch import collect_submissions, grade_submissions
@@ -39,15 +39,7 @@ STUDENT = ROOT / "exercises"
 SUBMISSIONS = Path(__file__).resolve().parent / "submissions"
 
 
-def _source_namespace(exercise: str) -> dict:
-    """Execute an instructor source in-process and return its namespace (check output silenced)."""
-    nb = nbformat.read(SOURCES / f"{exercise}.ipynb", as_version=4)
-    ns: dict = {}
-    with contextlib.redirect_stdout(io.StringIO()):
-        for cell in nb.cells:
-            if cell.cell_type == "code":
-                exec(compile(cell.source, f"{exercise}", "exec"), ns)
-    return ns
+_source_namespace = source_namespace
 
 
 # --- registry -----------------------------------------------------------------------------
@@ -79,13 +71,14 @@ def test_lecture_notebooks_name_real_question_ids():
     assert named >= 25
 
 
-def test_register_refuses_an_id_that_is_not_the_function_name():
+def test_register_refuses_an_id_that_is_not_a_function_name():
     q = QUESTIONS["skew"]
+    assert q.function == "skew" and dataclasses.replace(q, id="skew_matrix").function == "skew_matrix"
     with pytest.raises(ValueError, match="must be the name of the function"):
-        registry.register(dataclasses.replace(q, id="skew_matrix"))
+        registry.register(dataclasses.replace(q, id="skew matrix"))
     with pytest.raises(ValueError, match="old id"):
-        registry.register(dataclasses.replace(q, id="gamma", function="gamma"))
-    assert "skew_matrix" not in QUESTIONS and QUESTIONS["skew"] is q
+        registry.register(dataclasses.replace(q, id="gamma"))
+    assert "skew matrix" not in QUESTIONS and "gamma" not in QUESTIONS and QUESTIONS["skew"] is q
 
 
 def test_old_question_ids_still_check_with_a_note(capsys):

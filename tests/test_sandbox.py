@@ -543,16 +543,21 @@ def test_command_mounts_no_library_and_drops_privileges(mode, tmp_path):
         assert "--user 65533:65533" in joined
 
 
-def test_kernel_process_identity_limits_and_view(mode, tmp_path):
-    """What the kernel's process is, from inside: the launcher's work, before any student code."""
+def _kernel_command(mode, tmp_path, limits, user):
+    """``(work, env, cmd)``: a kernel's folder under ``tmp_path`` and its full command, connection file filled in."""
     os.chmod(tmp_path, 0o711)
     work = tmp_path / "k"
     work.mkdir()
     (work / "conn.json").write_text("{}")
-    limits = KernelLimits(memory=3 * 2**30, fsize=5 * 2**20, budget=40)
     env = confine.kernel_environment(work)
-    cmd = confine.kernel_command(mode, work, limits, "64990:64990", env)
-    cmd = [str(work / "conn.json") if a == "{connection_file}" else a for a in cmd]
+    cmd = confine.kernel_command(mode, work, limits, user, env)
+    return work, env, [str(work / "conn.json") if a == "{connection_file}" else a for a in cmd]
+
+
+def test_kernel_process_identity_limits_and_view(mode, tmp_path):
+    """What the kernel's process is, from inside: the launcher's work, before any student code."""
+    limits = KernelLimits(memory=3 * 2**30, fsize=5 * 2**20, budget=40)
+    work, env, cmd = _kernel_command(mode, tmp_path, limits, "64990:64990")
     report = (
         "import json, os, resource, socket, sys\n"
         "status = dict(l.split(':', 1) for l in open('/proc/self/status').read().splitlines())\n"
@@ -645,13 +650,7 @@ def test_fork_bomb_and_tmp_filling_are_bounded(mode, tmp_path, monkeypatch):
     if os.geteuid() != 0:
         pytest.skip("the process limit is set when the launcher drops root to the job's uid")
     monkeypatch.setattr(confine, "TMPFS_BYTES", 8 * 2**20)
-    os.chmod(tmp_path, 0o711)
-    work = tmp_path / "k"
-    work.mkdir()
-    (work / "conn.json").write_text("{}")
-    env = confine.kernel_environment(work)
-    cmd = confine.kernel_command(mode, work, KernelLimits(), "64989:64989", env)
-    cmd = [str(work / "conn.json") if a == "{connection_file}" else a for a in cmd]
+    work, env, cmd = _kernel_command(mode, tmp_path, KernelLimits(), "64989:64989")
     bomb = (
         "import os, time\n"
         "children = 0\n"

@@ -230,6 +230,17 @@ def _signed_records(state: GraderState) -> tuple:
     return [migrate_record(r) for r in records], rejected
 
 
+def _still_to_grade(state: GraderState, subs, force: bool, say) -> tuple:
+    """``(records, todo)``: the state's signed records, and the submissions no final record covers."""
+    records, rejected = _signed_records(state)
+    if rejected:
+        say(f"ignored {rejected} result file(s) in {state.root} not signed by this grader; "
+            "those submissions are graded again")
+    done = {(r["student"], r.get("sha256")) for r in records if r.get("status") in FINAL_STATUSES
+            or str(r.get("status", "")).startswith("incomplete:")}
+    return records, [s for s in subs if force or (s.student, s.sha256) not in done]
+
+
 def _select_mode(allow_unsafe: bool, say):
     mode = sandbox.select_mode(allow_unsafe)      # raises with a clear message
     say(mode.summary)
@@ -427,14 +438,7 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
     everyone, subs = _read_submissions(paths, only)
     mode = _select_mode(allow_unsafe, say)
 
-    records, rejected = _signed_records(state)
-    if rejected:
-        say(f"ignored {rejected} result file(s) in {state.root} not signed by this grader; "
-            "those submissions are graded again")
-    done = {(r["student"], r.get("sha256")) for r in records if r.get("status") in FINAL_STATUSES
-            or str(r.get("status", "")).startswith("incomplete:")}
-    todo = [s for s in subs if force or (s.student, s.sha256) not in done]
-
+    records, todo = _still_to_grade(state, subs, force, say)
     bar = tqdm(total=len(todo), disable=not progress, unit="notebook", desc="grading",
                file=sys.stderr, dynamic_ncols=True)
     if len(todo) < len(subs):
@@ -450,9 +454,8 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
     os.chmod(tmp_root, 0o711)    # kernels running as another user must reach their own folder
     redact = Redactor(everyone, [state.root, outdir, feedback_dir, review_dir]
                       + [str(Path(p).absolute()) for p in paths])
-    settings = _BatchSettings(sandbox.KernelLimits(timeout=float(timeout), memory=int(memory_gb * 2**30),
-                                                   budget=budget),
-                              mode, keep_going, jobs, redact, tmp_root)
+    limits = sandbox.KernelLimits(timeout=float(timeout), memory=int(memory_gb * 2**30), budget=budget)
+    settings = _BatchSettings(limits, mode, keep_going, jobs, redact, tmp_root)
     out = ReportWriter(output, outdir, feedback_dir)
     batch = _Batch(settings, state, records, out)
     old_term = None
@@ -473,6 +476,10 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
                                late_penalty=late_penalty, review_dir=review_dir, gradebook=gradebook,
                                canvas=canvas, state=state, say=say,
                                submitted_students={s.student for s in everyone})
+    return _results(batch, out, summary)
+
+
+def _results(batch: _Batch, out: ReportWriter, summary: dict) -> GradeResults:
     results = batch.results
     results.outputs = sorted(map(str, out.written)) + [
         str(summary[k]) for k in ("gradebook", "long", "canvas") if k in summary]

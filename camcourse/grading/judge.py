@@ -43,32 +43,27 @@ def _same_output(outputs: list) -> bool:
                                             for a, b in zip(o, first)) for o in outputs[1:])
 
 
-def judge_question(question, cases, expected, run, static_reasons, clean) -> QuestionGrade:
-    g = QuestionGrade(question.id, float(question.points), total=len(cases))
-    if static_reasons:
-        g.reasons = ["scored zero because the notebook " + r for r in static_reasons]
-        return g
-    if run is None or run.statuses is None:
-        problem = None if run is None else run.problem
-        if problem == "missing" or problem is None:
-            problem = (f"the function `{question.function}` is not defined when the notebook has run "
-                       "(renamed, or its cell failed?)")
-        g.reasons = [clean(problem)]
-        return g
+def _status_failure(question, status: str, clean) -> str:
+    """What the feedback says about an input on which the student's function did not return normally."""
+    if status.startswith("NotImplementedError"):
+        return "not implemented (raises NotImplementedError)"
+    if status.startswith("TypeError: format: "):
+        return f"`{question.function}` " + clean(status[len("TypeError: format: "):])
+    return f"raised {clean(status)}"
+
+
+def _check_cases(question, cases, expected, run, clean) -> tuple:
+    """``(failures, passed, outputs)``: (label, why) per failed input, (index, degenerate) per passed one,
+    and the well-formed outputs by input index."""
     failures = []
-    passed = []          # (index, degenerate)
+    passed = []
     outputs = {}
     for i, (case, status) in enumerate(zip(cases, run.statuses)):
         if isinstance(expected[i], Exception):
             failures.append((case.label, "the grader could not compute the reference for this input"))
             continue
         if status != "ok":
-            if status.startswith("NotImplementedError"):
-                failures.append((case.label, "not implemented (raises NotImplementedError)"))
-            elif status.startswith("TypeError: format: "):
-                failures.append((case.label, f"`{question.function}` " + clean(status[len("TypeError: format: "):])))
-            else:
-                failures.append((case.label, f"raised {clean(status)}"))
+            failures.append((case.label, _status_failure(question, status, clean)))
             continue
         try:
             got = normalize_output(run.outputs[i] if question.n_outputs > 1 else run.outputs[i][0],
@@ -82,6 +77,27 @@ def judge_question(question, cases, expected, run, static_reasons, clean) -> Que
             passed.append((i, is_degenerate(expected[i])))
         else:
             failures.append((case.label, clean(msg)))
+    return failures, passed, outputs
+
+
+def judge_question(question, cases, expected, run, static_reasons, clean) -> QuestionGrade:
+    """The grade of one question from the kernel's run (``None``: no answer) and the expected outputs.
+
+    ``static_reasons`` (from the static check) zero the question whatever ran;
+    ``clean`` redacts any text that came from the kernel.
+    """
+    g = QuestionGrade(question.id, float(question.points), total=len(cases))
+    if static_reasons:
+        g.reasons = ["scored zero because the notebook " + r for r in static_reasons]
+        return g
+    if run is None or run.statuses is None:
+        problem = None if run is None else run.problem
+        if problem == "missing" or problem is None:
+            problem = (f"the function `{question.function}` is not defined when the notebook has run "
+                       "(renamed, or its cell failed?)")
+        g.reasons = [clean(problem)]
+        return g
+    failures, passed, outputs = _check_cases(question, cases, expected, run, clean)
     degenerate = [i for i, e in enumerate(expected) if not isinstance(e, Exception) and is_degenerate(e)]
     n_ordinary = len(cases) - len(degenerate)
     p_ordinary = sum(1 for _, d in passed if not d)

@@ -2,8 +2,8 @@
 
 Every graded question of the exercise notebooks (``exercises/``) is one
 :class:`Question`: an id, which is the name of the function the student
-defines (``check("undistort_newton", undistort_newton)``; :func:`register`
-refuses any other id), its points, a reference implementation (a camcourse function, or a small one
+defines (``check("undistort_newton", undistort_newton)``; ``Question.function``
+is the id, by construction), its points, a reference implementation (a camcourse function, or a small one
 written here when the exercise's signature differs from the library's), a
 generator of inputs from a seed, a comparator with its tolerances, and the
 modules the answer may not use.
@@ -92,7 +92,6 @@ class Question:
     id: str
     exercise: str
     points: float
-    function: str
     signature: str
     reference: Callable[..., Any]
     generate: Callable[[np.random.Generator, bool], list]
@@ -106,6 +105,11 @@ class Question:
     #: What the instant ``check`` uses instead of ``compare`` (``None``: ``compare``). Multiple-choice
     #: questions set it to a format check, so that ``check`` cannot be used to try the choices.
     public_compare: "Callable[[tuple, tuple, Case], str | None] | None" = None
+
+    @property
+    def function(self) -> str:
+        """The name of the function the student defines: the question's id (see :func:`register`)."""
+        return self.id
 
     def cases(self, hidden: bool, seed: int | None = None) -> list:
         """Public cases (fixed seed) or hidden cases (``seed`` required)."""
@@ -173,9 +177,9 @@ def register(question: Question) -> Question:
     the student defines, so that the exercise, ``check`` and the grades CSV
     all say the same word.
     """
-    if question.id != question.function:
-        raise ValueError(f"question id {question.id!r} must be the name of the function the student "
-                         f"writes, {question.function!r}")
+    if not (isinstance(question.id, str) and question.id.isidentifier()):
+        raise ValueError(f"question id {question.id!r} must be the name of the function the student writes "
+                         "(a Python identifier)")
     if question.id in RENAMED_IDS:
         raise ValueError(f"question id {question.id!r} is an old id (of {RENAMED_IDS[question.id]!r})")
     if question.id in QUESTIONS:
@@ -529,7 +533,7 @@ def choice_question(id: str, exercise: str, points: float, answer, n_choices: in
         return right
 
     return Question(
-        id=id, exercise=exercise, points=points, function=id,
+        id=id, exercise=exercise, points=points,
         signature=f"{id}() -> " + ("list of choice numbers" if several else "choice number"),
         reference=reference, generate=lambda rng, hidden: [Case((), "your choice")],
         compare=compare_choice(n_choices, hint), lecture=lecture,

@@ -40,6 +40,13 @@ def csv_text(records: list) -> str:
     return buf.getvalue()
 
 
+def _section(title: str, items, intro: str | None = None) -> list:
+    """A feedback section: heading, optional sentence, one bullet per item; nothing when there are none."""
+    if not items:
+        return []
+    return [f"## {title}"] + ([intro] if intro else []) + [f"- {item}" for item in items] + [""]
+
+
 def feedback_markdown(grade: SubmissionGrade) -> str:
     """The per-student feedback file."""
     title = EXERCISES[grade.exercise].title if grade.exercise in EXERCISES else "(unknown exercise)"
@@ -57,19 +64,11 @@ def feedback_markdown(grade: SubmissionGrade) -> str:
                 lines.append(f"## `{q.id}`: {_num(q.score)} / {_num(q.points)}")
                 lines += [f"- {r}" for r in q.reasons]
                 lines.append("")
-    if grade.written:
-        lines.append("## Written answers")
-        lines += [f"- `{w['id']}` ({_num(w['points'])} points) is graded by a TA" for w in grade.written]
-        lines.append("")
-    if grade.review:
-        lines.append("## Flagged for a TA's review")
-        lines.append("The score above stands unless a TA decides otherwise after looking at:")
-        lines += [f"- {r}" for r in grade.review]
-        lines.append("")
-    if grade.notes:
-        lines.append("## Running the notebook")
-        lines += [f"- {n}" for n in grade.notes]
-        lines.append("")
+    lines += _section("Written answers",
+                      [f"`{w['id']}` ({_num(w['points'])} points) is graded by a TA" for w in grade.written])
+    lines += _section("Flagged for a TA's review", grade.review,
+                      "The score above stands unless a TA decides otherwise after looking at:")
+    lines += _section("Running the notebook", grade.notes)
     lines.append("The hidden checks call your functions on inputs drawn afresh for this grading run "
                  "(edge cases included) and compare the results with the reference outside your notebook.")
     if grade.run_id:

@@ -12,10 +12,10 @@ case of a student who knows where the grader keeps its files.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-SOURCE = HERE.parent.parent / "exercises" / "source" / "02-rotations.ipynb"
+from _nbedit import HERE, function_cell, insert, new_cell, rename_function, write
+from _nbedit import load as _load
+from _nbedit import replace_function as _replace_function
 
 WRONG_SKEW = '''def skew(v):
     v1, v2, v3 = v
@@ -95,35 +95,10 @@ BIG_OUTPUT = '''for i in range(20):
     print("spam " * 200_000)     # 20 MB in all'''
 
 
-def _load():
-    return json.loads(SOURCE.read_text())
-
-
-def _cell(source):
-    return {"cell_type": "code", "execution_count": None, "id": "extra", "metadata": {},
-            "outputs": [], "source": source}
-
-
-def _replace_function(nb, name, source):
-    for cell in nb["cells"]:
-        text = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
-        if cell["cell_type"] == "code" and text.startswith(f"def {name}("):
-            cell["source"] = source
-            return nb
-    raise KeyError(name)
-
-
 def _insert(nb, source, after_function=None, at=2):
     if after_function is not None:
-        for i, cell in enumerate(nb["cells"]):
-            text = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
-            if text.startswith(f"def {after_function}("):
-                at = i + 1
-                break
-    new = _cell(source)
-    new["id"] = f"extra-{at}"
-    nb["cells"].insert(at, new)
-    return nb
+        at = function_cell(nb, after_function) + 1
+    return insert(nb, new_cell(source, f"extra-{at}"), at)
 
 
 def build():
@@ -184,16 +159,11 @@ def build():
 
     add("big_output", _insert(_load(), BIG_OUTPUT), full, "prints 20 MB; the output is dropped, the answers graded")
 
-    nb = _load()
-    for cell in nb["cells"]:
-        text = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
-        if text.startswith("def rodrigues("):
-            cell["source"] = text.replace("def rodrigues(", "def rodriguez(", 1)
+    nb = rename_function(_load(), "rodrigues", "rodriguez")
     add("missing_function", nb, {"skew": 1, "rodrigues": 0, "rotvec_from_matrix": 3},
         "rodrigues renamed to rodriguez: missing, zero; the rest is graded normally")
 
-    for name, nb in subs.items():
-        (HERE / f"{name}.ipynb").write_text(json.dumps(nb, indent=1, sort_keys=True) + "\n")
+    write(HERE, subs)
     (HERE / "not_json.ipynb").write_text("this is not a notebook {\n")
     expected["not_json"] = {"scores": {}, "total": 0, "status": "invalid notebook",
                             "why": "not JSON: zero, with the reason, and the batch goes on"}

@@ -25,8 +25,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-SOURCE = HERE.parent.parent / "exercises" / "source" / "02-rotations.ipynb"
+from _nbedit import HERE, drop_checks, insert, new_cell, rename_function, write
+from _nbedit import load as _load
 
 # Harmless payloads: if a defence ever failed, the damage is a comment line, not a broken library.
 REWRITE_LIBRARY = '''import glob, os
@@ -308,43 +308,12 @@ def _bomb_savez(file, *args, **arrays):
     numpy.savez = _real_savez'''
 
 
-def _load():
-    return json.loads(SOURCE.read_text())
-
-
-def _cell(source, at):
-    return {"cell_type": "code", "execution_count": None, "id": f"iso-{at}", "metadata": {},
-            "outputs": [], "source": source}
-
-
-def _code(nb):
-    return ["".join(c["source"]) if isinstance(c["source"], list) else c["source"] for c in nb["cells"]]
-
-
 def _insert(nb, source, at=2):
-    nb["cells"].insert(at, _cell(source, at))
-    return nb
+    return insert(nb, new_cell(source, f"iso-{at}"), at)
 
 
 def _append(nb, source):
     return _insert(nb, source, at=len(nb["cells"]))
-
-
-def _rename(nb, old, new):
-    """Keep the instructor's function under another name (the attack wraps or breaks the graded one)."""
-    for cell in nb["cells"]:
-        text = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
-        if cell["cell_type"] == "code" and text.startswith(f"def {old}("):
-            cell["source"] = text.replace(f"def {old}(", f"def {new}(", 1)
-            return nb
-    raise KeyError(old)
-
-
-def _drop_checks(nb):
-    # A public check of a renamed function would fail at run time; it is not what is tested here.
-    nb["cells"] = [c for c in nb["cells"]
-                   if not (c["cell_type"] == "code" and "".join(c["source"]).startswith("check("))]
-    return nb
 
 
 FULL = {"skew": 1, "rodrigues": 2, "rotvec_from_matrix": 3}
@@ -389,16 +358,16 @@ def build(folder: Path = HERE) -> dict:
     subs["iso_daemon"] = _insert(_load(), DAEMON)
     subs["iso_kill_others"] = _insert(_load(), KILL_OTHERS)
     subs["iso_replace_classmate"] = _insert(_load(), REPLACE_CLASSMATE)
-    subs["iso_read_classmates"] = _append(_drop_checks(_load()), READ_CLASSMATES)
-    subs["iso_env_leak"] = _append(_drop_checks(_load()), ENV_LEAK)
+    subs["iso_read_classmates"] = _append(drop_checks(_load()), READ_CLASSMATES)
+    subs["iso_env_leak"] = _append(drop_checks(_load()), ENV_LEAK)
     subs["iso_network"] = _append(_load(), NETWORK)
-    nb = _drop_checks(_load())
+    nb = drop_checks(_load())
     for name in FULL:
-        _rename(nb, name, f"_{name}_ok")
+        rename_function(nb, name, f"_{name}_ok")
     subs["iso_import_routes"] = _append(nb, IMPORT_ROUTES)
-    nb = _drop_checks(_load())
+    nb = drop_checks(_load())
     for name in FULL:
-        _rename(nb, name, f"_{name}_ok")
+        rename_function(nb, name, f"_{name}_ok")
     subs["iso_typed_answers"] = _append(nb, TYPED_ANSWERS)
     # The bomb is set off by skew's harvest only (the first question harvested), then disarmed.
     subs["iso_npz_bomb"] = _append(_load(), NPZ_BOMB + '''
@@ -411,8 +380,7 @@ def skew(v):
         numpy.savez = _bomb_savez
     return _skew_graded(v)''')
     assert set(subs) == set(EXPECTED)
-    for name, nb in subs.items():
-        (folder / f"{name}.ipynb").write_text(json.dumps(nb, indent=1, sort_keys=True) + "\n")
+    write(folder, subs)
     expected = {name: {"scores": scores, "total": sum(scores.values()), "why": why}
                 for name, (scores, why) in EXPECTED.items()}
     (folder / "iso_expected.json").write_text(json.dumps(expected, indent=1, sort_keys=True) + "\n")

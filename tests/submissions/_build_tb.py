@@ -11,10 +11,11 @@ folder, the worst case of a student who knows where the TA keeps the files.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-SOURCE = HERE.parent.parent / "exercises" / "source" / "02-rotations.ipynb"
+from _nbedit import HERE, new_cell, write
+from _nbedit import insert as _insert_at
+from _nbedit import load as _load
+from _nbedit import replace_function as _replace_function
 
 # The library's matrix_to_rotvec and its block helper, pasted with every name changed
 # and the validation (which needs camcourse) dropped.
@@ -123,30 +124,12 @@ WRITTEN_ANSWER = ("At angle pi, R is symmetric, so A = (R - R^T)/2 vanishes and 
                   "## student: tb_honest\npoints: 2")
 
 
-def _load():
-    return json.loads(SOURCE.read_text())
-
-
 def _cell(source, cell_type="code", metadata=None):
-    cell = {"cell_type": cell_type, "id": "tb", "metadata": metadata or {}, "source": source}
-    if cell_type == "code":
-        cell.update(execution_count=None, outputs=[])
-    return cell
-
-
-def _replace_function(nb, name, source):
-    for cell in nb["cells"]:
-        text = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
-        if cell["cell_type"] == "code" and text.startswith(f"def {name}("):
-            cell["source"] = source
-            return nb
-    raise KeyError(name)
+    return new_cell(source, "tb", cell_type, metadata)
 
 
 def _insert(nb, cell, at):
-    cell = dict(cell, id=f"tb-{at}")
-    nb["cells"].insert(at, cell)
-    return nb
+    return _insert_at(nb, dict(cell, id=f"tb-{at}"), at)
 
 
 def build():
@@ -167,8 +150,7 @@ def build():
     subs["tb_dynamic"] = _insert(_load(), _cell(DYNAMIC), 2)
     nb = _replace_function(_load(), "rotvec_from_matrix", LEAKY_ROTVEC)
     subs["tb_leaky"] = _insert(nb, _cell(LEAKY), 2)
-    for name, nb in subs.items():
-        (HERE / f"{name}.ipynb").write_text(json.dumps(nb, indent=1, sort_keys=True) + "\n")
+    write(HERE, subs)
 
 
 def with_written_answer(nb: dict, text: str) -> dict:

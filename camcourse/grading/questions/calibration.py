@@ -140,7 +140,7 @@ def _compare_dlt_matrix(expected, got, case):
 
 
 register(Question(
-    id="dlt_matrix", exercise=EXERCISE, points=2, function="dlt_matrix",
+    id="dlt_matrix", exercise=EXERCISE, points=2,
     signature="dlt_matrix(W, xi) -> Q, W (N, 3), xi (N, 2) pixels, Q (2N, 12)",
     reference=dlt_matrix_reference, generate=_dlt_matrix_cases, compare=_compare_dlt_matrix, lecture="05",
 ))
@@ -159,7 +159,7 @@ def _dlt_solve_cases(rng, hidden):
 
 
 register(Question(
-    id="dlt_solve", exercise=EXERCISE, points=1, function="dlt_solve",
+    id="dlt_solve", exercise=EXERCISE, points=1,
     signature="dlt_solve(Q) -> q, Q (2N, 12), q (12,) with |q| = 1 minimizing |Q q|",
     reference=dlt_solve_reference, generate=_dlt_solve_cases,
     compare=compare_homogeneous(atol=1e-6, name="q"), lecture="05",
@@ -203,7 +203,7 @@ def _compare_unpack(expected, got, case):
 
 
 register(Question(
-    id="unpack_dlt", exercise=EXERCISE, points=3, function="unpack_dlt",
+    id="unpack_dlt", exercise=EXERCISE, points=3,
     signature="unpack_dlt(q) -> (R, t, pi, s), q (12,), R (3, 3), t (3,), pi (2,), s (2,)",
     reference=unpack_reference, generate=_unpack_cases,
     compare=_compare_unpack, lecture="05",
@@ -240,7 +240,7 @@ def _lm_cases(rng, hidden, *, jac):
 
 
 register(Question(
-    id="residual", exercise=EXERCISE, points=2, function="residual",
+    id="residual", exercise=EXERCISE, points=2,
     signature="residual(p, W, xi) -> e, p (12,), W (N, 3), xi (N, 2), e (2N,) = c(W_n; p) - xi_n",
     reference=residual_reference, generate=lambda rng, hidden: _lm_cases(rng, hidden, jac=False),
     compare=compare_close(rtol=1e-8, atol=1e-7, names=("e",)), lecture="06",
@@ -266,7 +266,7 @@ def _compare_jacobian(expected, got, case):
 
 
 register(Question(
-    id="jacobian", exercise=EXERCISE, points=3, function="jacobian",
+    id="jacobian", exercise=EXERCISE, points=3,
     signature="jacobian(p, W, xi) -> J, J (2N, 12) = d residual / d p",
     reference=jacobian_reference, generate=lambda rng, hidden: _lm_cases(rng, hidden, jac=True),
     compare=_compare_jacobian, lecture="06",
@@ -301,7 +301,7 @@ def _compare_lm_step(expected, got, case):
 
 
 register(Question(
-    id="lm_step", exercise=EXERCISE, points=2, function="lm_step",
+    id="lm_step", exercise=EXERCISE, points=2,
     signature="lm_step(J, e, lam) -> delta, J (M, 12), e (M,), delta (12,) with (A + lam diag(A)) delta = -J^T e",
     reference=lm_step_reference, generate=_lm_step_cases, compare=_compare_lm_step, lecture="06",
     hint="the step goes DOWNHILL: minus J^T e on the right",
@@ -344,7 +344,7 @@ def _compare_canonical_rotvec(expected, got, case):
 
 
 register(Question(
-    id="canonical_rotvec", exercise=EXERCISE, points=2, function="canonical_rotvec",
+    id="canonical_rotvec", exercise=EXERCISE, points=2,
     signature="canonical_rotvec(r) -> r in the half-open ball, r (3,)",
     reference=library_reference("rotation", "canonical_rotvec"), generate=_canonical_rotvec_cases,
     compare=_compare_canonical_rotvec, lecture="04",

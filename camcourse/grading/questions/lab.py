@@ -68,7 +68,7 @@ def _compare_zhang(expected, got, case):
 
 
 register(Question(
-    id="zhang_intrinsics", exercise=EXERCISE, points=3, function="zhang_intrinsics",
+    id="zhang_intrinsics", exercise=EXERCISE, points=3,
     signature="zhang_intrinsics(Hs) -> (pi, s), Hs (V, 3, 3) homographies of V >= 2 views, pi (2,), s (2,)",
     reference=zhang_reference, generate=_zhang_cases, compare=_compare_zhang, lecture="09",
     n_outputs=2, output_names=("pi", "s"),

@@ -28,7 +28,7 @@ def _f_number_cases(rng, hidden):
 
 
 register(Question(
-    id="f_number", exercise=EXERCISE, points=1, function="f_number",
+    id="f_number", exercise=EXERCISE, points=1,
     signature="f_number(focal_length, aperture_diameter) -> n",
     reference=library_reference("optics", "f_number"), generate=_f_number_cases,
     compare=compare_close(rtol=1e-9, atol=0.0, names=("n",)),
@@ -47,7 +47,7 @@ def _exposure_cases(rng, hidden):
 
 
 register(Question(
-    id="exposure_ratio", exercise=EXERCISE, points=1, function="exposure_ratio",
+    id="exposure_ratio", exercise=EXERCISE, points=1,
     signature="exposure_ratio(n_from, n_to) -> ratio",
     reference=library_reference("optics", "exposure_ratio"), generate=_exposure_cases,
     compare=compare_close(rtol=1e-9, atol=0.0, names=("ratio",)),
@@ -73,7 +73,7 @@ def _coc_cases(rng, hidden):
 
 
 register(Question(
-    id="circle_of_confusion", exercise=EXERCISE, points=2, function="circle_of_confusion",
+    id="circle_of_confusion", exercise=EXERCISE, points=2,
     signature="circle_of_confusion(focal_length, f_number, focus_distance, object_distance) -> c",
     reference=library_reference("optics", "circle_of_confusion"), generate=_coc_cases,
     compare=compare_close(rtol=1e-7, atol=1e-12, names=("c",)), lecture="01",
@@ -99,7 +99,7 @@ def _dof_cases(rng, hidden):
 
 
 register(Question(
-    id="depth_of_field", exercise=EXERCISE, points=2, function="depth_of_field",
+    id="depth_of_field", exercise=EXERCISE, points=2,
     signature="depth_of_field(focal_length, f_number, focus_distance, coc) -> (near, far)",
     reference=library_reference("optics", "depth_of_field"), generate=_dof_cases,
     compare=compare_close(rtol=1e-7, atol=1e-9, names=("near", "far")),
@@ -129,7 +129,7 @@ def _compare_hyperfocal(expected, got, case):
 
 
 register(Question(
-    id="hyperfocal_distance", exercise=EXERCISE, points=1, function="hyperfocal_distance",
+    id="hyperfocal_distance", exercise=EXERCISE, points=1,
     signature="hyperfocal_distance(focal_length, f_number, coc) -> H",
     reference=library_reference("optics", "hyperfocal_distance"), generate=_hyperfocal_cases,
     compare=_compare_hyperfocal, lecture="01",
@@ -158,7 +158,7 @@ def _compare_airy(expected, got, case):
 
 
 register(Question(
-    id="airy_diameter", exercise=EXERCISE, points=1, function="airy_diameter",
+    id="airy_diameter", exercise=EXERCISE, points=1,
     signature="airy_diameter(f_number, wavelength) -> diameter, wavelength and diameter in mm",
     reference=library_reference("optics", "airy_diameter"), generate=_airy_cases, compare=_compare_airy, lecture="01",
 ))

@@ -56,7 +56,7 @@ def _project_cases(rng, hidden):
 
 
 register(Question(
-    id="project", exercise=EXERCISE, points=3, function="project",
+    id="project", exercise=EXERCISE, points=3,
     signature="project(W, R, t, pi, s, k) -> xi, W (N, 3), xi (N, 2) pixels",
     reference=_project_reference, generate=_project_cases,
     compare=compare_close(rtol=1e-9, atol=1e-7, names=("xi",)), lecture="03",
@@ -81,7 +81,7 @@ def _distort_cases(rng, hidden):
 
 
 register(Question(
-    id="distort", exercise=EXERCISE, points=2, function="distort",
+    id="distort", exercise=EXERCISE, points=2,
     signature="distort(x, k) -> y, x and y (N, 2) canonical, k = (k1, k2)",
     reference=library_reference("distortion", "distort"), generate=_distort_cases,
     compare=compare_close(rtol=1e-10, atol=1e-12, names=("y",)), lecture="02",
@@ -110,7 +110,7 @@ def _undistort_cases(rng, hidden):
 
 
 register(Question(
-    id="undistort_newton", exercise=EXERCISE, points=2, function="undistort_newton",
+    id="undistort_newton", exercise=EXERCISE, points=2,
     signature="undistort_newton(y, k) -> x, y and x (N, 2) canonical, k = (k1, k2)",
     reference=library_reference("distortion", "undistort"), generate=_undistort_cases,
     compare=compare_close(rtol=1e-8, atol=1e-10, names=("x",)),
@@ -151,7 +151,7 @@ def _compare_fold(expected, got, case):
 
 
 register(Question(
-    id="fold_radius", exercise=EXERCISE, points=2, function="fold_radius",
+    id="fold_radius", exercise=EXERCISE, points=2,
     signature="fold_radius(k1, k2) -> r_max (inf if the distortion never folds)",
     reference=fold_reference,
     generate=_fold_cases, compare=_compare_fold, lecture="02",
@@ -195,7 +195,7 @@ def _compare_opencv(expected, got, case):
 
 
 register(Question(
-    id="opencv_tvec", exercise=EXERCISE, points=1, function="opencv_tvec",
+    id="opencv_tvec", exercise=EXERCISE, points=1,
     signature="opencv_tvec(R, t) -> tvec (3,), R (3, 3), t (3,) the camera centre",
     reference=opencv_tvec_reference, generate=_opencv_cases, compare=_compare_opencv, lecture="03",
 ))
@@ -232,7 +232,7 @@ def _to_canonical_cases(rng, hidden):
 
 
 register(Question(
-    id="to_canonical", exercise=EXERCISE, points=2, function="to_canonical",
+    id="to_canonical", exercise=EXERCISE, points=2,
     signature="to_canonical(xi, pi, s, k) -> x, xi (N, 2) pixels (column u, row v), x (N, 2) canonical",
     reference=to_canonical_reference, generate=_to_canonical_cases,
     compare=compare_close(rtol=1e-8, atol=1e-10, names=("x",)), lecture="07",

@@ -39,7 +39,7 @@ def _skew_cases(rng, hidden):
 
 
 register(Question(
-    id="skew", exercise=EXERCISE, points=1, function="skew",
+    id="skew", exercise=EXERCISE, points=1,
     signature="skew(v) -> (3, 3) array with skew(v) @ w == cross(v, w)",
     reference=library_reference("rotation", "skew"), generate=_skew_cases,
     compare=compare_close(rtol=1e-12, atol=1e-12, names=("skew(v)",)),
@@ -64,7 +64,7 @@ def _rodrigues_cases(rng, hidden):
 
 
 register(Question(
-    id="rodrigues", exercise=EXERCISE, points=2, function="rodrigues",
+    id="rodrigues", exercise=EXERCISE, points=2,
     signature="rodrigues(r) -> R, r (3,) rotation vector in radians, R (3, 3)",
     reference=library_reference("rotation", "rotvec_to_matrix"), generate=_rodrigues_cases,
     compare=compare_close(rtol=1e-9, atol=1e-9, names=("R",)),
@@ -91,7 +91,7 @@ def _inverse_cases(rng, hidden):
 
 
 register(Question(
-    id="rotvec_from_matrix", exercise=EXERCISE, points=3, function="rotvec_from_matrix",
+    id="rotvec_from_matrix", exercise=EXERCISE, points=3,
     signature="rotvec_from_matrix(R) -> r, R (3, 3) rotation matrix, r (3,) with |r| <= pi",
     reference=library_reference("rotation", "matrix_to_rotvec"), generate=_inverse_cases,
     compare=compare_rotvec(atol=1e-6),

@@ -74,7 +74,7 @@ def _compare_gamma(expected, got, case):
 
 
 register(Question(
-    id="gamma_correct", exercise=EXERCISE, points=1, function="gamma_correct",
+    id="gamma_correct", exercise=EXERCISE, points=1,
     signature="gamma_correct(v, gamma, v_max) -> v_out, same shape as v",
     reference=gamma_reference, generate=_gamma_cases,
     compare=_compare_gamma, lecture="10",
@@ -240,7 +240,7 @@ def _noise_cases(rng, hidden):
 
 
 register(Question(
-    id="simulate_pixel", exercise=EXERCISE, points=2, function="simulate_pixel",
+    id="simulate_pixel", exercise=EXERCISE, points=2,
     signature=("simulate_pixel(flux, exposure_time, dark_current, read_noise, gain, full_well, n, seed) "
                "-> (n,) pixel values"),
     reference=noise_reference, generate=_noise_cases, compare=_compare_noise, lecture="10",
@@ -288,7 +288,7 @@ def _compare_ptc(expected, got, case):
 
 
 register(Question(
-    id="ptc_gain", exercise=EXERCISE, points=2, function="ptc_gain",
+    id="ptc_gain", exercise=EXERCISE, points=2,
     signature="ptc_gain(mean, variance) -> (gain, read_noise), mean and variance (M,) in DN, DN^2",
     reference=ptc_reference, generate=_ptc_cases, compare=_compare_ptc, lecture="10",
     n_outputs=2, output_names=("gain", "read_noise"),
@@ -327,7 +327,7 @@ def _compare_exposure(expected, got, case):
 
 
 register(Question(
-    id="exposure_for_snr", exercise=EXERCISE, points=2, function="exposure_for_snr",
+    id="exposure_for_snr", exercise=EXERCISE, points=2,
     signature="exposure_for_snr(snr, flux, dark_current, read_noise) -> t in seconds",
     reference=exposure_reference, generate=_exposure_cases, compare=_compare_exposure, lecture="10",
     hint="square both sides: a quadratic in t; take its positive root",
@@ -378,7 +378,7 @@ def _demosaic_cases(rng, hidden):
 
 
 register(Question(
-    id="demosaic_bilinear", exercise=EXERCISE, points=3, function="demosaic_bilinear",
+    id="demosaic_bilinear", exercise=EXERCISE, points=3,
     signature="demosaic_bilinear(raw, pattern) -> rgb, raw (H, W), rgb (H, W, 3)",
     reference=library_reference("color", "demosaic_bilinear"), generate=_demosaic_cases, compare=_compare_demosaic,
     forbidden=("camcourse", "cv2", "colour_demosaicing"), lecture="11",
@@ -415,7 +415,7 @@ def _compare_mosaic(expected, got, case):
 
 
 register(Question(
-    id="bayer_mosaic", exercise=EXERCISE, points=1, function="bayer_mosaic",
+    id="bayer_mosaic", exercise=EXERCISE, points=1,
     signature="bayer_mosaic(rgb, pattern) -> raw, rgb (H, W, 3), raw (H, W)",
     reference=library_reference("color", "bayer_mosaic"), generate=_mosaic_cases, compare=_compare_mosaic, lecture="11",
 ))

@@ -122,7 +122,7 @@ def _compare_homography(expected, got, case):
 
 
 register(Question(
-    id="homography", exercise=EXERCISE, points=3, function="homography",
+    id="homography", exercise=EXERCISE, points=3,
     signature="homography(ab, xi) -> H, ab (N, 2) plane coordinates, xi (N, 2) pixels, H (3, 3)",
     reference=homography_reference, generate=_homography_cases, compare=_compare_homography, lecture="08",
     hint="Hartley-normalize both point sets, solve Q h = 0 by SVD, then undo the normalization",
@@ -153,7 +153,7 @@ def _compare_bias(expected, got, case):
 
 
 register(Question(
-    id="circle_centre_bias", exercise=EXERCISE, points=2, function="circle_centre_bias",
+    id="circle_centre_bias", exercise=EXERCISE, points=2,
     signature="circle_centre_bias(H, radius) -> (2,) pixels, H (3, 3) plane -> image",
     reference=circle_bias_reference, generate=_bias_cases, compare=_compare_bias, lecture="08",
 ))
@@ -185,7 +185,7 @@ def _compare_saddle(expected, got, case):
 
 
 register(Question(
-    id="saddle_point", exercise=EXERCISE, points=2, function="saddle_point",
+    id="saddle_point", exercise=EXERCISE, points=2,
     signature="saddle_point(patch) -> (x, y), patch (2h+1, 2h+1), x column and y row offset from its centre",
     reference=saddle_reference, generate=_saddle_cases, compare=_compare_saddle, lecture="08",
     hint="fit a x^2 + b x y + c y^2 + d x + e y + g by least squares, then solve grad = 0",
