@@ -7,7 +7,7 @@ import dataclasses
 import io
 import json
 import tomllib
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -173,7 +173,7 @@ def test_read_errors_name_the_problem(tmp_path):
 
 def _upload_entry(name, data):
     return {"name": name, "type": "image/jpeg", "size": len(data), "content": memoryview(data),
-            "last_modified": datetime(2024, 5, 1, tzinfo=timezone.utc)}
+            "last_modified": datetime(2024, 5, 1, tzinfo=UTC)}
 
 
 def test_uploader_widget_driven_without_a_browser(photos):

@@ -18,15 +18,15 @@ same tolerances (MINPACK with its own column scaling, ``x_scale="jac"``):
 =====================================  ==========  ===================  =====
 problem                                camcourse   least_squares "lm"   ratio
 =====================================  ==========  ===================  =====
-1 view, 432 points (12 parameters)     27.3 ms     39.0 ms              0.70
-20 views x 156 corners (126 params)    133 ms      2380 ms              0.06
+1 view, 432 points (12 parameters)     13.1 ms     19.1 ms              0.69
+20 views x 156 corners (126 params)    79 ms       1365 ms              0.06
 =====================================  ==========  ===================  =====
 
-(2026-12-18, on the project's shared 2-core machine under load at ``nice
-15``: absolute times are about four times those of a quiet machine, where
-issue 14 measured 7.1 ms against 9.1 ms and 104 ms against about 1 s; the
-ratios are what carries over. Both reach the same rms to 12 digits and
-parameters within 3e-7 standard deviations of each other.)
+(2026-12-18, the project's shared 2-core machine at ``nice 15`` with a load
+average near 8; a run under heavier load gave 27.3 against 39.0 ms and 133
+against 2380 ms, the same ratios. Issue 14 had measured 7.1 against 9.1 ms
+and 104 ms against about 1 s. Both solvers reach the same rms to 12 digits
+and parameters within 3e-7 standard deviations of each other.)
 
 For one view the gain is modest: MINPACK factorizes the 864 x 12 Jacobian by
 QR at every iteration, camcourse solves a 12 x 12 system with ``J^T J`` it
