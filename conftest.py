@@ -52,6 +52,8 @@ REASON_COMPONENTS = [
     (re.compile(r"could not import '(cv2|cv2\.\w+)'"), "cv2"),
     (re.compile(r"playwright|chromium", re.I), "browser"),
     (re.compile(r"bwrap|bubblewrap", re.I), "sandbox"),
+    # The real photographs: tests that look for them without the data_dir fixture.
+    (re.compile(r"CAMCOURSE_DATA|shared/data"), "data"),
 ]
 
 _notebook_times: dict[str, float] = {}

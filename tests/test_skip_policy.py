@@ -61,6 +61,9 @@ def test_plain():
 def test_skips_for_another_reason():
     pytest.skip("only on Windows")
 
+def test_looks_for_the_photos_itself():
+    pytest.skip("Zhang's data not found in /x/shared/data/zhang (set CAMCOURSE_DATA)")
+
 @pytest.mark.cv2
 @pytest.mark.xfail(reason="known gap", strict=True)
 def test_known_gap():
@@ -87,7 +90,7 @@ def session(pytester, monkeypatch):
 
 def test_without_requirements_skips_stay_skips_with_reasons(session):
     result = session()
-    result.assert_outcomes(passed=2, skipped=5, xfailed=1)
+    result.assert_outcomes(passed=2, skipped=6, xfailed=1)
     result.stdout.fnmatch_lines(["*SKIPPED*OpenCV is not importable here*", "*SKIPPED*chromium is not installed*"])
     assert result.ret == 0
 
@@ -96,7 +99,7 @@ def test_a_required_component_that_skipped_fails_and_is_named(session):
     result = session(require="cv2 browser notebooks sandbox")
     # cv2 (marked and unmarked-but-named) and browser (via its fixture) fail; data and the
     # unrelated skip stay skips; the strict xfail is not a skip.
-    result.assert_outcomes(passed=2, skipped=2, failed=2, errors=1, xfailed=1)
+    result.assert_outcomes(passed=2, skipped=3, failed=2, errors=1, xfailed=1)
     # (errors, a skip in a fixture, are listed before failures)
     result.stdout.fnmatch_lines(
         [
@@ -112,8 +115,9 @@ def test_a_required_component_that_skipped_fails_and_is_named(session):
 
 def test_only_the_required_ones_fail(session):
     result = session(require="data")
-    result.assert_outcomes(passed=2, skipped=4, errors=1, xfailed=1)
-    result.stdout.fnmatch_lines(["*required component(s) data skipped*/nowhere*"])
+    result.assert_outcomes(passed=2, skipped=4, failed=1, errors=1, xfailed=1)
+    result.stdout.fnmatch_lines(["*required component(s) data skipped*/nowhere*",
+                                 "*required component(s) data skipped*Zhang*"])
 
 
 def test_a_typo_in_the_requirement_stops_the_run(session):
@@ -125,13 +129,13 @@ def test_a_typo_in_the_requirement_stops_the_run(session):
 def test_fixtures_apply_markers_so_deselection_sees_them(session):
     result = session("-m", "not data and not browser", "-q")
     # test_photos and test_page carry no decorator: only their fixtures mark them.
-    result.assert_outcomes(passed=2, skipped=3, xfailed=1)
+    result.assert_outcomes(passed=2, skipped=4, xfailed=1)
     result.stdout.fnmatch_lines(["*2 deselected*"])
 
 
 def test_fast_leaves_out_the_slow_and_outside_ones(session):
     result = session("--fast")
-    result.assert_outcomes(passed=1, skipped=3, xfailed=1)
+    result.assert_outcomes(passed=1, skipped=4, xfailed=1)
     result.stdout.fnmatch_lines(["*3 deselected*"])
 
 
@@ -142,7 +146,7 @@ def test_summary_counts_tests_per_marker(session):
             r"marker\s+tests\s+passed\s+failed\s+skipped\s+xfailed",
             r"cv2\s+3\s+0\s+0\s+2\s+1\s+0\s+may skip",
             r"browser\s+1\s+0\s+0\s+1\s+0\s+0\s+may skip",
-            r"data\s+1\s+0\s+0\s+1\s+0\s+0\s+may skip",
+            r"data\s+2\s+0\s+0\s+2\s+0\s+0\s+may skip",
             r"slow\s+1\s+1\s+0\s+0\s+0\s+0\s+may skip",
             r"sandbox\s+0\s+0\s+0\s+0\s+0\s+0\s+required",
             r"unmarked\s+2\s+1\s+0\s+1\s+0\s+0",
