@@ -574,3 +574,60 @@ def test_strong_distortion_is_found_where_opencv_finds_it(k1):
     assert cv2.findChessboardCorners(_u8(img), (9, 6))[0]
     e = np.linalg.norm(find_checkerboard_corners(img, (9, 6)) - cam.project(W), axis=1)
     assert e.max() < 0.1
+
+
+# --- the detector's fast kernels against scipy's general ones ------------------------------
+
+def test_max_filter_is_scipys_maximum_filter():
+    from scipy import ndimage
+
+    from camcourse.features.candidates import _max_filter
+
+    rng = np.random.default_rng(3)
+    R = np.maximum(rng.random((37, 52)) - 0.6, 0)          # saddle responses: >= 0, mostly 0
+    for r in (1, 2, 3):
+        assert np.array_equal(_max_filter(R, r), ndimage.maximum_filter(R, 2 * r + 1, mode="constant"))
+
+
+@pytest.mark.parametrize("stride", [1, 2, 3])
+def test_window_samples_are_the_cubic_spline_of_map_coordinates(stride):
+    from scipy import ndimage
+
+    from camcourse.features.refinement import _spline2d, _window_samples
+
+    rng = np.random.default_rng(stride)
+    stack = ndimage.gaussian_filter(rng.random((4, 40, 40, 2)), (0, 1.5, 1.5, 0))
+    coef = _spline2d(stack)
+    q = rng.uniform(17, 22, (3, 2))
+    idx = np.array([2, 0, 3])
+    hmax = 7
+    got = _window_samples(coef.transpose(0, 2, 1, 3).copy(), idx, q, hmax, stride)
+    off = stride * np.arange(-(hmax // stride), hmax // stride + 1)
+    oc, orow = np.meshgrid(off, off)
+    for n, k in enumerate(idx):
+        p = q[n] + np.stack([oc.ravel(), orow.ravel()], -1)
+        for c in range(2):
+            want = ndimage.map_coordinates(coef[k, :, :, c], [p[:, 1], p[:, 0]], order=3, prefilter=False)
+            np.testing.assert_allclose(got[n, :, c], want, atol=1e-12)
+
+
+def test_block_mean_and_wide_blur_against_reshape_and_gaussian():
+    from scipy import ndimage
+
+    from camcourse.features._image import _block_mean
+    from camcourse.features.candidates import _wide_blur
+
+    rng = np.random.default_rng(5)
+    img = rng.random((61, 83))
+    for f in (2, 3, 4):
+        H, W = (61 // f) * f, (83 // f) * f
+        want = img[:H, :W].reshape(H // f, f, W // f, f).mean(axis=(1, 3))
+        np.testing.assert_allclose(_block_mean(img, f), want, atol=1e-14)
+    # The wide blur is an approximation of a Gaussian of large s: close to it on a smooth image.
+    yy, xx = np.mgrid[0:240, 0:320]
+    smooth = np.sin(xx / 23.0) * np.cos(yy / 31.0)
+    s = 12.0
+    ref = ndimage.gaussian_filter(smooth, s, mode="nearest", truncate=3.0)
+    got = _wide_blur(smooth, s)
+    inner = np.s_[40:-40, 40:-40]
+    assert np.abs(got - ref)[inner].max() < 0.05 * np.abs(ref[inner]).max()

@@ -54,8 +54,10 @@ def _block_mean(img, f):
     """The image averaged over ``f x f`` blocks (a pyramid level; a level pixel ``x`` is full ``f x + (f-1)/2``)."""
     if f == 1:
         return img
-    H, W = (img.shape[0] // f) * f, (img.shape[1] // f) * f
-    return img[:H, :W].reshape(H // f, f, W // f, f).mean(axis=(1, 3))
+    H, W = img.shape[0] // f, img.shape[1] // f
+    # A sum of f * f strided slices: several times faster than a reshape and mean over two axes.
+    total = sum(img[i::f, j::f][:H, :W] for i in range(f) for j in range(f))
+    return total / (f * f)
 
 
 def _to_full(xi, f):

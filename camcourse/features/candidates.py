@@ -12,7 +12,7 @@ from scipy import ndimage
 from skimage.feature import hessian_matrix
 
 from .._validate import as_finite_scalar, as_positive
-from ._image import _as_image, _bilinear
+from ._image import _as_image, _bilinear, _block_mean
 
 __all__ = ["saddle_response"]
 
@@ -134,14 +134,19 @@ def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
 
 
 def _normalise(level, sigma=SMOOTH_SIGMA):
-    """Local contrast normalisation of a pyramid level (``NORMALISE_FRACTION``), then ``sigma`` smoothing."""
+    """Local contrast normalisation of a pyramid level (``NORMALISE_FRACTION``), then ``sigma`` smoothing.
+
+    Returns a float32 array of the level's shape.
+    """
     s = max(NORMALISE_MIN_SIGMA, NORMALISE_FRACTION * max(level.shape))
     level = level.astype(np.float32)      # single precision is plenty here and halves the traffic
     mean = _wide_blur(level, s)
     dev = level - mean
     spread = np.sqrt(np.maximum(_wide_blur(dev * dev, s), 0))
     spread = np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], 90) + 1e-12)
-    return ndimage.gaussian_filter(dev / spread, sigma, mode="nearest", truncate=3.0).astype(float)
+    # Kept in single precision: the saddle response and the ring tests need no more, and
+    # every full-size pass over the level costs half as much.
+    return ndimage.gaussian_filter(dev / spread, sigma, mode="nearest", truncate=3.0)
 
 
 def _wide_blur(img, s):
@@ -152,21 +157,28 @@ def _wide_blur(img, s):
     """
     b = max(1, int(s // 4))
     H, W = img.shape
-    pad = ((0, -H % b), (0, -W % b))
-    small = np.pad(img, pad, mode="edge").reshape((H + pad[0][1]) // b, b, (W + pad[1][1]) // b, b)
-    small = ndimage.gaussian_filter(small.mean(axis=(1, 3)), s / b, mode="nearest", truncate=3.0)
-    return _interp_matrix(H, b, small.shape[0]) @ small @ _interp_matrix(W, b, small.shape[1]).T
+    small = _block_mean(np.pad(img, ((0, -H % b), (0, -W % b)), mode="edge"), b)
+    small = ndimage.gaussian_filter(small, s / b, mode="nearest", truncate=3.0)
+    # Columns first, on the small array: gathers along the last axis are the slow ones.
+    return _upsample_linear(_upsample_linear(small, W, b, 1), H, b, 0)
 
 
-def _interp_matrix(n, b, m):
-    """``(n, m)`` matrix of linear interpolation from ``m`` block centres (step ``b``) to ``n`` pixels."""
+def _upsample_linear(a, n, b, axis):
+    """Linear interpolation of ``a`` along ``axis`` from block centres of step ``b`` to ``n`` pixels.
+
+    Written as two gathers and a blend (not a matrix product, which hands a
+    640 x 480 level to multithreaded BLAS and then waits for it on a busy machine).
+    """
+    m = a.shape[axis]
     x = np.clip((np.arange(n) - 0.5 * (b - 1)) / b, 0, m - 1)
-    x0 = np.minimum(np.floor(x).astype(int), max(m - 2, 0))
-    fx = x - x0
-    M = np.zeros((n, m), np.float32)
-    M[np.arange(n), x0] = 1 - fx
-    M[np.arange(n), np.minimum(x0 + 1, m - 1)] += fx
-    return M
+    x0 = np.minimum(np.floor(x).astype(np.intp), max(m - 2, 0))
+    x1 = np.minimum(x0 + 1, m - 1)
+    fx = (x - x0).astype(a.dtype)
+    shape = [1, 1]
+    shape[axis] = n
+    fx = fx.reshape(shape)
+    lo, hi = np.take(a, x0, axis=axis), np.take(a, x1, axis=axis)
+    return lo + fx * (hi - lo)
 
 
 def _saddles(smooth):
@@ -180,6 +192,23 @@ def _saddles(smooth):
     return np.maximum(Hrc * Hrc - Hrr * Hcc, 0.0)
 
 
+def _max_filter(R, r):
+    """The maximum of ``R >= 0`` over ``(2 r + 1)^2`` squares (zero outside), by shifted slices.
+
+    The same as ``ndimage.maximum_filter(R, 2 * r + 1, mode="constant")``, about three
+    times faster for the small radius used here.
+    """
+    out = R
+    for axis in (0, 1):
+        acc = out.copy()
+        a, b = np.moveaxis(acc, axis, 0), np.moveaxis(out, axis, 0)
+        for k in range(1, r + 1):
+            np.maximum(a[k:], b[:-k], out=a[k:])
+            np.maximum(a[:-k], b[k:], out=a[:-k])
+        out = acc
+    return out
+
+
 def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
     """Verified corner candidates on a normalised, smoothed level.
 
@@ -188,8 +217,7 @@ def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
     the refinement runs once at the end), their ring contrast and odd ratio.
     """
     R = _saddles(smooth)
-    size = 2 * PEAK_RADIUS + 1
-    peak = (R == ndimage.maximum_filter(R, size=size, mode="constant")) & (R > 0)
+    peak = (R == _max_filter(R, PEAK_RADIUS)) & (R > 0)
     b = PEAK_RADIUS + 1
     peak[:b], peak[-b:], peak[:, :b], peak[:, -b:] = False, False, False, False
     if mask is not None:
@@ -204,8 +232,8 @@ def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
         top = np.argpartition(-val, max_candidates)[:max_candidates]
         rr, cc = rr[top], cc[top]
     # Quadratic peak interpolation: positions within about 0.3 px, good for the lattice.
-    c0, cm, cp = R[rr, cc], R[rr, cc - 1], R[rr, cc + 1]
-    rm, rp = R[rr - 1, cc], R[rr + 1, cc]
+    c0, cm, cp = (R[rr, cc + k].astype(float) for k in (0, -1, 1))
+    rm, rp = (R[rr + k, cc].astype(float) for k in (-1, 1))
     with np.errstate(divide="ignore", invalid="ignore"):
         dc = np.clip(np.nan_to_num(0.5 * (cm - cp) / (cm - 2 * c0 + cp)), -0.5, 0.5)
         dr = np.clip(np.nan_to_num(0.5 * (rm - rp) / (rm - 2 * c0 + rp)), -0.5, 0.5)

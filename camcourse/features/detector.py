@@ -356,7 +356,7 @@ def _refine_board(img, smooth, f, xi_level, rows, cols, window, refine, refine_s
 def _refine_capped(img, xi, rows, cols, window, presmooth, bounds, unit, where, room=None):
     """Saddle refinement with the displacement cap; corners that hit it are tried again with edge bands.
 
-    ``unit`` is the size of a level pixel in ``img``'s pixels (the accuracy of ``xi``).
+    ``unit`` is the size of a level pixel in ``img``'s pixels (the accuracy of ``xi``);
     """
     sp = _spacing(xi.reshape(rows, cols, 2)).ravel()
     h = _windows(sp, *bounds) if window is None else np.full(len(xi), window)

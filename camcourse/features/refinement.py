@@ -137,6 +137,10 @@ def _refine(splines, q, h, max_iterations=20, tol=1e-3):
 WINDOW_FRACTION = 0.3
 #: Bounds of that half-width, pixels of the image refined.
 WINDOW_MIN, WINDOW_MAX = 5, 15
+#: Samples per half-width at most: a larger window is sampled every ``ceil(h /
+#: WINDOW_SAMPLES)`` pixels. The sample set stays point-symmetric about ``q``, so a
+#: symmetric corner is still a fixed point; a 15-pixel window costs a quarter as much.
+WINDOW_SAMPLES = 8
 #: Standard deviation of the Gaussian weight, as a fraction of the half-width.
 WEIGHT_FRACTION = 0.7
 #: Smoothing before differentiation, pixels (noise and JPEG blocks; a corner stays a
@@ -169,17 +173,41 @@ def _patch_bilinear(stack, xi):
     return top * (1 - fr) + bottom * fr
 
 
-#: Sample the window's gradients with cubic splines (True) or bilinearly.
-CUBIC = True
+def _cubic_weights(t):
+    """Cubic B-spline weights ``(n, 4)`` of the coefficients at ``-1, 0, 1, 2`` for fractional parts ``t``."""
+    t = t[:, None]
+    u = 1.0 - t
+    return np.concatenate([u ** 3, 3 * t ** 3 - 6 * t ** 2 + 4, 3 * u ** 3 - 6 * u ** 2 + 4, t ** 3], axis=1) / 6.0
 
 
-def _patch_sample(stack, idx, p):
-    """Samples of patches ``stack[idx]`` at ``p : (n, K, 2)``, cubic (prefiltered stack) or bilinear."""
-    if not CUBIC:
-        return _patch_bilinear(stack[idx], p)
-    k = np.broadcast_to(idx[:, None].astype(float), p.shape[:2])
-    coords = np.stack([k.ravel(), p[..., 1].ravel(), p[..., 0].ravel()])
-    return ndimage.map_coordinates(stack, coords, order=3, mode="nearest", prefilter=False).reshape(p.shape[:2])
+def _window_samples(coefT, idx, q, hmax, stride=1):
+    """Cubic-spline samples of patches ``idx`` at ``q + stride * (dc, dr)``, ``|dc|, |dr| <= hmax // stride``.
+
+    ``coefT : (N, S, S, C)`` holds 2-D spline coefficients of each patch (``C``
+    channels), transposed: ``coefT[k, col, row]``. ``q : (n, 2)`` are the window
+    centres ``(col, row)`` in patch coordinates. Every sample of a window has the
+    same fractional part, so the spline reduces to one separable 4-tap filter per
+    window applied to integer crops: 8 taps a sample instead of the 16 (or 64 on a
+    stack) of ``map_coordinates``, and the crops are whole lines picked with
+    ``np.take`` (a fancy-indexed 2-D crop per window costs several times more).
+    Returns ``(n, L * L, C)`` (``L = 2 (hmax // stride) + 1``) in the order of
+    ``np.meshgrid(off, off)`` raveled (rows outer, columns inner).
+    """
+    n, S = len(idx), coefT.shape[1]
+    i0 = np.floor(q).astype(np.intp)                                     # (n, 2)
+    wc, wr = _cubic_weights(q[:, 0] - i0[:, 0]), _cubic_weights(q[:, 1] - i0[:, 1])
+    m = hmax // stride
+    L = 2 * m + 1
+    taps = stride * np.arange(-m, m + 1)[None, :] + np.arange(-1, 3)[:, None]      # (4, L)
+    cols = np.clip(i0[:, 0, None, None] + taps, 0, S - 1).reshape(n, 4 * L)
+    rows = np.clip(i0[:, 1, None, None] + taps, 0, S - 1).reshape(n, 4 * L)
+    lines = np.take(coefT.reshape(-1, *coefT.shape[2:]), idx[:, None] * S + cols, axis=0)
+    lines = lines.reshape(n, 4, L, *coefT.shape[2:])                     # (n, 4, L, S rows, C)
+    bycol = sum(wc[:, b, None, None, None] * lines[:, b] for b in range(4))    # (n, L cols, S rows, C)
+    byrow = np.ascontiguousarray(bycol.transpose(0, 2, 1, 3)).reshape(n * S, L, -1)
+    picked = np.take(byrow, np.arange(n)[:, None] * S + rows, axis=0).reshape(n, 4, L, L, -1)
+    out = sum(wr[:, a, None, None, None] * picked[:, a] for a in range(4))      # (n, L rows, L cols, C)
+    return out.reshape(n, L * L, -1)
 
 
 def _windows(spacing, lo=WINDOW_MIN, hi=WINDOW_MAX):
@@ -213,6 +241,17 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     """
     q0 = np.asarray(q, float)
     N = len(q0)
+    strides = -(-np.asarray(h) // WINDOW_SAMPLES)
+    if N and strides.min() != strides.max():
+        # Each corner is sampled at its own window's stride (a small window near the frame
+        # must not be thinned out because a large one elsewhere is): one batch per stride.
+        out, runaway = np.empty_like(q0), np.zeros(N, bool)
+        for st in np.unique(strides):
+            k = strides == st
+            out[k], runaway[k] = _refine_saddle(img, q0[k], h[k], cap[k], presmooth,
+                                                None if dirs is None else dirs[k],
+                                                None if height is None else height[k])
+        return out, runaway
     hmax = int(h.max())
     margin = int(np.ceil(3 * presmooth)) + 2
     reach = hmax + int(np.ceil(cap.max())) + margin
@@ -220,13 +259,14 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     stack = _patches(img, base, 2 * reach + 2)
     if presmooth > 0:
         stack = ndimage.gaussian_filter(stack, (0, presmooth, presmooth), mode="nearest", truncate=3.0)
+    # Cubic splines keep the window's samples symmetric about q (the true corner's fixed
+    # point); bilinear sampling costs about 0.01 px. Each patch is its own 2-D spline.
+    # (The central differences' extra smoothing matters: the spline's own derivative moved
+    # a border corner of right05.jpg by 2 px.)
     g_row, g_col = np.gradient(stack, axis=(1, 2))
-    if CUBIC:
-        # Cubic splines keep the window's samples symmetric about q (the true corner's fixed
-        # point); bilinear sampling costs about 0.01 px. Prefiltering the stack along its
-        # first axis as well is exact: the spline is only evaluated at integer patch numbers.
-        g_row, g_col = (ndimage.spline_filter(g, order=3, mode="nearest") for g in (g_row, g_col))
-    off = np.arange(-hmax, hmax + 1, dtype=float)
+    coefT = _spline2d(np.stack([g_col, g_row], axis=-1)).transpose(0, 2, 1, 3).copy()
+    stride = -(-hmax // WINDOW_SAMPLES)
+    off = stride * np.arange(-(hmax // stride), hmax // stride + 1, dtype=float)
     oc, orow = np.meshgrid(off, off)
     offsets = np.stack([oc.ravel(), orow.ravel()], axis=-1)                  # (K, 2)
     inside = np.abs(offsets[None]).max(axis=-1) <= h[:, None]
@@ -238,17 +278,11 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     for _ in range(MAX_ITERATIONS):
         idx = np.flatnonzero(active)
         p = q[idx, None, :] + offsets[None]
-        g = np.stack([_patch_sample(g_col, idx, p), _patch_sample(g_row, idx, p)], axis=-1)
+        g = _window_samples(coefT, idx, q[idx], hmax, stride)
         wi = w[idx]
         if dirs is not None:
             wi = wi * _edge_band(g, p - q[idx, None, :], dirs[idx], height[idx])
-        wg = wi[..., None] * g
-        A = np.matmul(wg.transpose(0, 2, 1), g)
-        b = (wg * (g * p).sum(-1, keepdims=True)).sum(1)
-        det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
-        ok = det > 1e-12 * np.maximum(A[:, 0, 0] + A[:, 1, 1], 1e-300) ** 2
-        new = q[idx].copy()
-        new[ok] = np.linalg.solve(A[ok], b[ok][..., None])[..., 0]
+        new, ok = _solve_orthogonality(wi, g[..., 0], g[..., 1], p, q[idx])
         far = np.linalg.norm(new - start[idx], axis=1) > cap[idx]
         runaway[idx[far]] = True
         new[far] = q[idx][far]
@@ -258,6 +292,31 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
         if not active.any():
             break
     return q + base, runaway
+
+
+def _spline2d(stack):
+    """Cubic-spline coefficients of each patch of ``stack (N, S, S, ...)`` along its two image axes."""
+    out = ndimage.spline_filter1d(stack, 3, axis=1, mode="nearest")
+    return ndimage.spline_filter1d(out, 3, axis=2, mode="nearest")
+
+
+def _solve_orthogonality(w, gc, gr, p, q):
+    """The 2 x 2 system ``(sum w g g^T) x = sum w g g^T p`` of each window, solved in closed form.
+
+    ``w, gc, gr : (n, K)`` weights and gradient components, ``p : (n, K, 2)`` sample
+    positions. Returns ``(x, ok)``; where the system is singular (no edges in the
+    window) ``x`` is ``q`` and ``ok`` False. Written out rather than with
+    ``np.matmul``/``np.linalg.solve``: on batches of 2 x 2 systems those spend their
+    time in set-up (and BLAS threads), not in arithmetic.
+    """
+    wcc, wcr, wrr = (w * gc * gc).sum(1), (w * gc * gr).sum(1), (w * gr * gr).sum(1)
+    gp = gc * p[..., 0] + gr * p[..., 1]
+    bc, br = (w * gc * gp).sum(1), (w * gr * gp).sum(1)
+    det = wcc * wrr - wcr ** 2
+    ok = det > 1e-12 * np.maximum(wcc + wrr, 1e-300) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.stack([(wrr * bc - wcr * br) / det, (wcc * br - wcr * bc) / det], -1)
+    return np.where(ok[:, None], x, q), ok
 
 
 def _edge_band(g, d, dirs, height):
