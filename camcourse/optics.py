@@ -46,6 +46,10 @@ References
 C. Tomasi, *Real Cameras and their Calibration*, lecture notes, Duke
 University, March 22, 2021: §1.1 (focusing, f-number, exposure), §1.2 and
 App. A (sensor size and field of view).
+
+M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
+reference [1]): Fraunhofer diffraction at a circular aperture, behind every
+``airy_*`` function and the diffraction half of :func:`sharpest_f_number`.
 """
 
 from __future__ import annotations
@@ -748,9 +752,7 @@ def airy_diameter(f_number: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_
 
     References
     ----------
-    M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
-    reference [1]): Fraunhofer diffraction at a circular aperture.  Notes
-    §1.1, footnotes 2 and 4.
+    Born and Wolf (1975), in the module's References; notes §1.1, footnotes 2 and 4.
 
     Examples
     --------
@@ -786,9 +788,7 @@ def airy_pattern(radius: ArrayLike, f_number: ArrayLike, wavelength: ArrayLike =
 
     References
     ----------
-    M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
-    reference [1]): Fraunhofer diffraction at a circular aperture.  Notes
-    §1.1, footnotes 2 and 4.
+    Born and Wolf (1975), in the module's References; notes §1.1, footnotes 2 and 4.
 
     Examples
     --------
@@ -830,9 +830,7 @@ def combined_blur(*diameters: ArrayLike) -> float | NDArray[np.float64]:
 
     References
     ----------
-    M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
-    reference [1]): Fraunhofer diffraction at a circular aperture.  Notes
-    §1.1, footnotes 2 and 4.
+    Born and Wolf (1975), in the module's References; notes §1.1, footnotes 2 and 4.
 
     Examples
     --------
@@ -866,9 +864,7 @@ def diffraction_limit_f_number(blur: ArrayLike, wavelength: ArrayLike = GREEN_WA
 
     References
     ----------
-    M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
-    reference [1]): Fraunhofer diffraction at a circular aperture.  Notes
-    §1.1, footnotes 2 and 4.
+    Born and Wolf (1975), in the module's References; notes §1.1, footnotes 2 and 4.
 
     Examples
     --------
@@ -909,9 +905,7 @@ def sharpest_f_number(focal_length: ArrayLike, focus_distance: ArrayLike, object
 
     References
     ----------
-    M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
-    reference [1]): Fraunhofer diffraction at a circular aperture.  Notes
-    §1.1, footnotes 2 and 4.
+    Born and Wolf (1975), in the module's References; notes §1.1, footnotes 2 and 4.
 
     Examples
     --------
@@ -963,9 +957,7 @@ def pinhole_blur(diameter: ArrayLike, distance: ArrayLike, wavelength: ArrayLike
 
     References
     ----------
-    M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
-    reference [1]): Fraunhofer diffraction at a circular aperture.  Notes
-    §1.1, footnotes 2 and 4.
+    Born and Wolf (1975), in the module's References; notes §1.1, footnotes 2 and 4.
 
     Examples
     --------
@@ -1008,9 +1000,7 @@ def best_pinhole_diameter(distance: ArrayLike, wavelength: ArrayLike = GREEN_WAV
 
     References
     ----------
-    M. Born and E. Wolf, *Principles of Optics*, Pergamon, 1975 (the notes'
-    reference [1]): Fraunhofer diffraction at a circular aperture.  Notes
-    §1.1, footnotes 2 and 4.
+    Born and Wolf (1975), in the module's References; notes §1.1, footnotes 2 and 4.
 
     Examples
     --------
