@@ -895,3 +895,23 @@ def test_calibrate_views_reaches_the_optimum_of_scipy_least_squares_lm():
     x, rms = _scipy_fit(list(start.cameras), [W] * 6, xis, 6)
     assert np.abs((np.r_[ours.pi, ours.s, ours.k] - x[:6]) / ours.std).max() < 1e-4
     assert ours.rms == pytest.approx(rms, rel=1e-9)
+
+
+@pytest.mark.parametrize("func, args", [(calibrate, (W3, TRUTH.project(W3))),
+                                        (calibrate_views, ([W3], [TRUTH.project(W3)]))],
+                         ids=["calibrate", "calibrate_views"])
+@pytest.mark.parametrize("kwargs, match", [
+    ({"max_iterations": True}, "max_iterations must be an integer >= 1, got True"),   # a bool is not a count
+    ({"max_iterations": np.int64(0)}, "max_iterations must be an integer >= 1"),
+    ({"strict": "no"}, "strict must be True or False"),
+    ({"distortion": 1}, "distortion must be True or False"),
+    ({"gtol": np.inf}, "gtol"),
+])
+def test_solver_options_checked_alike_by_both_fits(func, args, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        func(*args, **kwargs)
+
+
+def test_numpy_integer_iteration_count_accepted():
+    res = calibrate(W3, TRUTH.project(W3), max_iterations=np.int64(50))
+    assert res.converged and res.rms < 1e-6
