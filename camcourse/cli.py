@@ -140,7 +140,7 @@ def _cmd_figures(args) -> int:
 def _cmd_release(args) -> int:
     if args.edition:
         return _release_edition(args)
-    from .grading.release import release_folder
+    from .grading.release import out_of_sync, release_folder
 
     source = Path(args.source or "exercises/source")
     output = Path(args.output or "exercises")
@@ -148,14 +148,7 @@ def _cmd_release(args) -> int:
         for path in release_folder(source, output):
             print(path)
         return 0
-    import tempfile
-
-    # Released into a scratch folder and compared byte for byte: what `release` would write.
-    with tempfile.TemporaryDirectory() as tmp:
-        fresh = {p.name: p.read_bytes() for p in release_folder(source, tmp)}
-    committed = {p.name: p.read_bytes() for p in output.glob("*.ipynb")}
-    stale = sorted(n for n in fresh if committed.get(n) != fresh[n])
-    orphans = sorted(set(committed) - set(fresh))
+    stale, orphans, n_released = out_of_sync(source, output)
     for name in stale:
         print(f"{output / name}: out of date with {source / name}", file=sys.stderr)
     for name in orphans:
@@ -163,7 +156,7 @@ def _cmd_release(args) -> int:
     if stale or orphans:
         print(f"run `camcourse release {source} -o {output}` and commit the result", file=sys.stderr)
         return 1
-    print(f"{len(fresh)} student notebooks in {output} match their sources")
+    print(f"{n_released} student notebooks in {output} match their sources")
     return 0
 
 

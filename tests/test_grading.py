@@ -727,3 +727,20 @@ def test_slot_users_are_distinct_unprivileged_ids():
                           (3, "slot must leave an unprivileged id below 3:3")]:
         with pytest.raises(ValueError, match=re.escape(message)):
             slot_user("3:3" if slot == 3 else "65534:65534", slot)
+
+
+def test_out_of_sync_names_stale_and_orphan_notebooks(tmp_path):
+    """The check behind `camcourse release --check` and the pre-commit hook, on a copy of the release."""
+    from camcourse.grading.release import out_of_sync
+
+    assert out_of_sync(SOURCES, STUDENT) == ([], [], len(list(SOURCES.glob("*.ipynb"))))
+    student = tmp_path / "exercises"
+    shutil.copytree(STUDENT, student, ignore=shutil.ignore_patterns("source"))
+    victim = student / "03-projection.ipynb"
+    victim.write_text(victim.read_text().replace('check(\\"undistort_newton\\"', 'check(\\"undistort\\"'))
+    (student / "05-sensor-colour.ipynb").unlink()
+    shutil.copy(victim, student / "99-extra.ipynb")
+    before = {p.name: p.read_bytes() for p in student.iterdir()}
+    stale, orphans, n = out_of_sync(SOURCES, student)
+    assert stale == ["03-projection.ipynb", "05-sensor-colour.ipynb"] and orphans == ["99-extra.ipynb"]
+    assert {p.name: p.read_bytes() for p in student.iterdir()} == before          # nothing written

@@ -26,7 +26,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-__all__ = ["release_source", "release_notebook", "release_folder", "BEGIN", "END", "WRITTEN_PLACEHOLDER"]
+__all__ = ["release_source", "release_notebook", "release_folder", "out_of_sync", "BEGIN", "END",
+           "WRITTEN_PLACEHOLDER"]
 
 BEGIN = "### BEGIN SOLUTION"
 END = "### END SOLUTION"
@@ -128,3 +129,35 @@ def release_folder(source, output) -> list:
         target.write_text(nbformat.writes(student) + "\n", encoding="utf-8")
         written.append(target)
     return written
+
+
+def out_of_sync(source, output) -> tuple:
+    """The student notebooks in ``output`` that a fresh release of ``source`` would not write as they are.
+
+    What ``camcourse release --check`` (and the pre-commit hook built on it)
+    reports: the release is written into a scratch folder and compared byte
+    for byte with the committed files; nothing in ``output`` is touched.
+
+    Parameters
+    ----------
+    source : str or Path
+        Folder of instructor notebooks.
+    output : str or Path
+        Folder of the committed student notebooks.
+
+    Returns
+    -------
+    stale : list of str
+        Names of notebooks whose committed version differs from the release (or is missing).
+    orphans : list of str
+        Names of committed notebooks that have no instructor source.
+    n_released : int
+        How many notebooks the release writes.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = {p.name: p.read_bytes() for p in release_folder(source, tmp)}
+    committed = {p.name: p.read_bytes() for p in Path(output).glob("*.ipynb")}
+    stale = sorted(n for n in fresh if committed.get(n) != fresh[n])
+    return stale, sorted(set(committed) - set(fresh)), len(fresh)
