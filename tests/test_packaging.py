@@ -251,6 +251,8 @@ def wheel(tmp_path_factory):
     return _pep517("build_wheel", unpacked, tmp / "dist")
 
 
+# Builds the wheel (about 8 s).
+@pytest.mark.slow
 def test_wheel_carries_the_course_and_the_licences(wheel):
     import zipfile
 
@@ -275,6 +277,8 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+# A fresh venv from the wheel and the lab lock: minutes.
+@pytest.mark.slow
 def test_fresh_venv_from_the_wheel_inits_and_serves_the_course(wheel, tmp_path):
     """`pip install camcourse[lab]`, `camcourse init course`, `camcourse lab course`: the student path."""
     import json
@@ -347,6 +351,8 @@ def sys_executable() -> str:
 
 # ---------------------------------------------------------------- types (py.typed)
 
+# mypy over the typed modules: about a minute.
+@pytest.mark.slow
 def test_typed_modules_pass_mypy(tmp_path):
     import subprocess
     import sys
