@@ -17,7 +17,7 @@ import nbformat
 SOURCES = Path(__file__).resolve().parent.parent / "exercises" / "source"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def source_namespace(exercise: str) -> dict:
     """The namespace of an instructor source after running all its code cells (``check`` output silenced).
 

@@ -27,8 +27,7 @@ import pytest
 from exercise_sources import source_namespace
 
 from camcourse.grading import registry, run_checks
-from camcourse.grading.registry import (EXERCISES, QUESTIONS, WRITTEN, Case, normalize_output,
-                                        questions_for, written_for)
+from camcourse.grading.registry import EXERCISES, QUESTIONS, WRITTEN, Case, normalize_output, questions_for, written_for
 from camcourse.grading.release import WRITTEN_PLACEHOLDER
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -550,7 +549,7 @@ def test_circle_bias_reference_matches_the_library():
 
 
 def test_zhang_reference_recovers_the_camera_and_needs_two_views():
-    from camcourse.grading.questions import targets, lab
+    from camcourse.grading.questions import lab, targets
 
     rng = np.random.default_rng(5)
     Hs, K = [], None

@@ -28,8 +28,16 @@ from exercise_sources import source_namespace
 
 from camcourse.grading import check, registry, run_checks
 from camcourse.grading.batch import collect_submissions, grade_submissions
-from camcourse.grading.registry import (EXERCISES, QUESTIONS, Case, compare_close, compare_homogeneous,
-                                        compare_rotvec, normalize_output, questions_for)
+from camcourse.grading.registry import (
+    EXERCISES,
+    QUESTIONS,
+    Case,
+    compare_close,
+    compare_homogeneous,
+    compare_rotvec,
+    normalize_output,
+    questions_for,
+)
 from camcourse.grading.release import release_folder, release_source
 from camcourse.grading.static import analyze_notebook, analyze_source, forbidden_reasons, review_reasons
 

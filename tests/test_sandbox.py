@@ -38,8 +38,14 @@ import pytest
 import camcourse
 from camcourse.grading import confine, kernel_limits, sandbox, sandbox_mode
 from camcourse.grading.registry import Case, normalize_output, questions_for
-from camcourse.grading.sandbox import (KernelLimits, SandboxUnavailable, read_outputs, run_submission,
-                                       select_mode, slot_user)
+from camcourse.grading.sandbox import (
+    KernelLimits,
+    SandboxUnavailable,
+    read_outputs,
+    run_submission,
+    select_mode,
+    slot_user,
+)
 
 SUBMISSIONS = Path(__file__).resolve().parent / "submissions"
 sys.path.insert(0, str(SUBMISSIONS))

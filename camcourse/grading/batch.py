@@ -52,7 +52,8 @@ from pathlib import Path
 
 from .. import _validate as v
 from . import sandbox
-from ._files import csv_safe, fmt_number as _num
+from ._files import csv_safe
+from ._files import fmt_number as _num
 from .gradebook import load_policy, render_gradebook
 from .grades import FINAL_STATUSES, QuestionGrade, SubmissionGrade
 from .judge import expected_outputs, is_degenerate, judge_question

@@ -62,7 +62,7 @@ class SubmissionGrade:
         return d
 
     @classmethod
-    def from_record(cls, rec: dict) -> "SubmissionGrade":
+    def from_record(cls, rec: dict) -> SubmissionGrade:
         names = {f.name for f in dataclasses.fields(cls)}
         g = cls(**{k: v for k, v in rec.items() if k in names and k != "questions"})
         g.questions = [QuestionGrade(**q) for q in rec.get("questions", [])]

@@ -25,8 +25,9 @@ where), which both the instant checks and the feedback files show verbatim.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -95,7 +96,7 @@ class Question:
     signature: str
     reference: Callable[..., Any]
     generate: Callable[[np.random.Generator, bool], list]
-    compare: Callable[[tuple, tuple, Case], "str | None"]
+    compare: Callable[[tuple, tuple, Case], str | None]
     n_outputs: int = 1
     output_names: tuple = ("result",)
     forbidden: tuple = DEFAULT_FORBIDDEN
@@ -104,7 +105,7 @@ class Question:
     lecture: str = ""
     #: What the instant ``check`` uses instead of ``compare`` (``None``: ``compare``). Multiple-choice
     #: questions set it to a format check, so that ``check`` cannot be used to try the choices.
-    public_compare: "Callable[[tuple, tuple, Case], str | None] | None" = None
+    public_compare: Callable[[tuple, tuple, Case], str | None] | None = None
 
     @property
     def function(self) -> str:
@@ -349,7 +350,7 @@ def _fmt(x) -> str:
                            max_line_width=100, threshold=12)
 
 
-def close_message(exp: np.ndarray, got: np.ndarray, rtol: float, atol, name: str) -> "str | None":
+def close_message(exp: np.ndarray, got: np.ndarray, rtol: float, atol, name: str) -> str | None:
     """Compare one output; ``None`` if accepted, otherwise a specific explanation."""
     if got.shape != exp.shape:
         if got.size == exp.size and got.ndim >= 1 and got.reshape(exp.shape).shape == exp.shape \

@@ -13,7 +13,8 @@ import io
 import threading
 from pathlib import Path
 
-from ._files import atomic_write, csv_safe, fmt_number as _num, safe_name
+from ._files import atomic_write, csv_safe, safe_name
+from ._files import fmt_number as _num
 from .grades import SubmissionGrade
 from .registry import EXERCISES, QUESTIONS
 

@@ -59,8 +59,16 @@ import numpy as np
 from ._paths import kernel_files_path
 from .confine import SandboxMode, kernel_command, kernel_environment
 from .exchange import DEFAULT_MAX_ELEMENTS, QuestionRun, read_outputs, write_inputs
-from .kernel_limits import (MAX_KERNELS, KernelLimits, is_root, kill_all, kill_group, kill_user_processes, slot_user,
-                            track_group)
+from .kernel_limits import (
+    MAX_KERNELS,
+    KernelLimits,
+    is_root,
+    kill_all,
+    kill_group,
+    kill_user_processes,
+    slot_user,
+    track_group,
+)
 from .sandbox_mode import SandboxUnavailable, can_drop_privileges, legacy_drop_possible, select_mode
 
 __all__ = ["KernelLimits", "QuestionRun", "SandboxReport", "SandboxMode", "SandboxUnavailable",

@@ -56,12 +56,12 @@ def _submitted_time(path: Path) -> str | None:
             text = stamp.read_text(encoding="utf-8")[:100].strip().replace(" UTC", "+00:00")
             t = _dt.datetime.fromisoformat(text)
             if t.tzinfo is None:
-                t = t.replace(tzinfo=_dt.timezone.utc)
+                t = t.replace(tzinfo=_dt.UTC)
             return t.isoformat(timespec="seconds")
         except (OSError, ValueError):
             pass
     try:
-        return _dt.datetime.fromtimestamp(path.stat().st_mtime, _dt.timezone.utc).isoformat(timespec="seconds")
+        return _dt.datetime.fromtimestamp(path.stat().st_mtime, _dt.UTC).isoformat(timespec="seconds")
     except OSError:
         return None
 

@@ -14,9 +14,10 @@ def _probe():
     """What the grader runs once before a batch: can a kernel start here, and is camcourse the stub?"""
     import os
 
-    import camcourse
     import ipykernel.kernelapp  # noqa: F401
     import numpy  # noqa: F401
+
+    import camcourse
 
     if hasattr(camcourse, "rotation") or "stub" not in (camcourse.__file__ or ""):
         raise SystemExit(f"camcourse is not the stub here: {camcourse.__file__}")

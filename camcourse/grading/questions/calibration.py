@@ -17,9 +17,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (Case, Question, WrittenQuestion, _rodrigues, choice_question, close_message,
-                        compare_close, compare_homogeneous, library_reference, register, register_exercise,
-                        register_written)
+from ..registry import (
+    Case,
+    Question,
+    WrittenQuestion,
+    _rodrigues,
+    choice_question,
+    close_message,
+    compare_close,
+    compare_homogeneous,
+    library_reference,
+    register,
+    register_exercise,
+    register_written,
+)
 
 EXERCISE = "04-calibration"
 register_exercise(EXERCISE, "Calibration: the linear (DLT) start and the nonlinear refinement")

@@ -13,8 +13,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (Case, Question, WrittenQuestion, choice_question, close_message, register,
-                        register_exercise, register_written, set_order)
+from ..registry import (
+    Case,
+    Question,
+    WrittenQuestion,
+    choice_question,
+    close_message,
+    register,
+    register_exercise,
+    register_written,
+    set_order,
+)
 from .targets import plane_homography
 
 EXERCISE = "07-calibration-lab"

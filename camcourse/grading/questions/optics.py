@@ -9,8 +9,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (Case, Question, WrittenQuestion, choice_question, close_message, compare_close,
-                        library_reference, register, register_exercise, register_written)
+from ..registry import (
+    Case,
+    Question,
+    WrittenQuestion,
+    choice_question,
+    close_message,
+    compare_close,
+    library_reference,
+    register,
+    register_exercise,
+    register_written,
+)
 
 EXERCISE = "01-optics"
 register_exercise(EXERCISE, "Optics: apertures, exposure and focus")

@@ -11,8 +11,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (Case, Question, _rodrigues, choice_question, close_message, compare_close,
-                        library_reference, register, register_exercise, set_order)
+from ..registry import (
+    Case,
+    Question,
+    _rodrigues,
+    choice_question,
+    close_message,
+    compare_close,
+    library_reference,
+    register,
+    register_exercise,
+    set_order,
+)
 
 EXERCISE = "03-projection"
 register_exercise(EXERCISE, "Projection and radial distortion")

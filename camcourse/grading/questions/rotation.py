@@ -11,8 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (ROTATION_FORBIDDEN, Case, Question, _rodrigues, compare_close,
-                        compare_rotvec, library_reference, register, register_exercise)
+from ..registry import (
+    ROTATION_FORBIDDEN,
+    Case,
+    Question,
+    _rodrigues,
+    compare_close,
+    compare_rotvec,
+    library_reference,
+    register,
+    register_exercise,
+)
 
 EXERCISE = "02-rotations"
 register_exercise(EXERCISE, "Rotations: skew matrices and Rodrigues' formula")

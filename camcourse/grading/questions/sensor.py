@@ -34,8 +34,19 @@ import threading
 
 import numpy as np
 
-from ..registry import (Case, Question, WrittenQuestion, choice_question, close_message, compare_close,
-                        library_reference, register, register_exercise, register_written, set_order)
+from ..registry import (
+    Case,
+    Question,
+    WrittenQuestion,
+    choice_question,
+    close_message,
+    compare_close,
+    library_reference,
+    register,
+    register_exercise,
+    register_written,
+    set_order,
+)
 
 EXERCISE = "05-sensor-colour"
 register_exercise(EXERCISE, "Sensor and colour: gamma, noise, demosaicing")
@@ -129,7 +140,7 @@ def noise_reference(flux, exposure_time, dark_current, read_noise, gain, full_we
 
 # Draws seen in the seed-test cases: {nonce: {role: digest}}. Each submission's hidden cases carry
 # their own random nonce, so entries of different submissions (or threads) never meet.
-_SEED_TESTS: "collections.OrderedDict[str, dict]" = collections.OrderedDict()
+_SEED_TESTS: collections.OrderedDict[str, dict] = collections.OrderedDict()
 _SEED_LOCK = threading.Lock()
 _SEED_COUNTER = itertools.count()
 _SEED_LABEL = re.compile(r"seed test #([0-9a-f]+):([abc])")

@@ -16,8 +16,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (Case, Question, WrittenQuestion, _rodrigues, choice_question, close_message,
-                        compare_homogeneous, register, register_exercise, register_written)
+from ..registry import (
+    Case,
+    Question,
+    WrittenQuestion,
+    _rodrigues,
+    choice_question,
+    close_message,
+    compare_homogeneous,
+    register,
+    register_exercise,
+    register_written,
+)
 
 EXERCISE = "06-targets-features"
 register_exercise(EXERCISE, "Targets and features: homographies, circle centres, corners")
