@@ -185,3 +185,21 @@ def test_cli_exit_status_follows_the_limits(tmp_path):
     assert over.returncode == 1
     assert "   14 camcourse.a:f  OVER" in over.stdout
     assert "OVER the limits: 0 module(s), 1 function(s), 0 cycle(s)" in over.stdout
+
+
+# ------------------------------------------------------------------- the package's own limits
+# Measured exceptions, each with its reason; remove an entry once its module is split.
+# (camcourse.widgets: 1285 lines on 2026-12-18, 16:18; its split into a widgets/ package is the
+# sliders engineer's part of issue 14 and had not landed when this test did.)
+ALLOWED_LONG_MODULES = {"camcourse.widgets"}
+ALLOWED_LONG_FUNCTIONS: set[str] = set()
+
+
+def test_camcourse_is_within_the_structure_limits():
+    report = structure.measure(REPO)
+    assert len(report.modules) > 40, "too few modules found: the package was not read"
+    long_modules = set(report.long_modules) - ALLOWED_LONG_MODULES
+    long_functions = set(report.long_functions) - ALLOWED_LONG_FUNCTIONS
+    assert not long_modules, {m: report.modules[m] for m in long_modules}
+    assert not long_functions, {f: report.functions[f] for f in long_functions}
+    assert report.cycles == [], report.cycles
