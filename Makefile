@@ -10,6 +10,9 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip install --quiet --require-hashes
 STAMP  := $(VENV)/.installed-stamp
 ROLES  := lab grade docs test
+# Keyboard settings for RISE slideshows (docs/slideshow.md); a wheel installs them as data files,
+# an editable install does not, so the venv rules copy them.
+SLIDES := camcourse/data/camcourse-slideshow.json
 
 .PHONY: lab test test-fast notebooks format lint bench figures structure site student-edition lock clean
 
@@ -20,14 +23,16 @@ $(VENV)/.build-stamp: locks/build.txt
 	touch $@
 
 # One stamp per role; the test role (the full install) keeps its historical name.
-$(STAMP): $(VENV)/.build-stamp locks/test.txt pyproject.toml
+$(STAMP): $(VENV)/.build-stamp locks/test.txt pyproject.toml $(SLIDES)
 	$(PIP) -r locks/test.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	install -D -m 644 $(SLIDES) $(VENV)/share/jupyter/lab/settings/overrides.d/$(notdir $(SLIDES))
 	touch $@
 
-$(VENV)/.%-stamp: $(VENV)/.build-stamp locks/%.txt pyproject.toml
+$(VENV)/.%-stamp: $(VENV)/.build-stamp locks/%.txt pyproject.toml $(SLIDES)
 	$(PIP) -r locks/$*.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	install -D -m 644 $(SLIDES) $(VENV)/share/jupyter/lab/settings/overrides.d/$(notdir $(SLIDES))
 	touch $@
 
 lab: $(VENV)/.lab-stamp

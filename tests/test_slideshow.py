@@ -1,0 +1,264 @@
+"""The explorers in RISE slideshow mode, where the lecturer uses them (issue 15), in headless Chromium.
+
+The slideshow (jupyterlab-rise) is a page of its own, ``/rise/<notebook>``,
+with its own bundle of JupyterLab and its own set of shared modules; the
+widget manager and ipympl are loaded into it as federated extensions. When
+one of them asks for a module that page does not share, the slideshow logs
+``Shared module ... doesn't exist in shared scope`` and every widget shows up
+as its text repr (this happened with jupyterlab_widgets 3.0.11 and later,
+which require ``@jupyterlab/console``; see ``docs/slideshow.md``).
+
+The slideshow page also handles keys before a focused slider does: JupyterLab's
+notebook shortcuts take the arrow keys (cell and heading navigation) and
+reveal.js takes Left/Right/Space (next slide). ArrowUp/ArrowDown, which reveal
+leaves alone, reach the slider once ``camcourse/data/camcourse-slideshow.json``
+(installed as a settings override) lets the four notebook arrow shortcuts
+skip a focused slider handle.
+
+Each test opens a notebook in JupyterLab, runs it, opens the slideshow the way
+a lecturer does (the ``RISE:slideshow`` command behind the toolbar button,
+which saves the notebook and opens a new tab at the active cell's slide),
+checks that the explorer is drawn on the current slide, moves its first
+slider with the keyboard there, and compares the picture the slide ends on
+with an independent drawing of the explorer at its final settings made in
+the kernel. No console message about shared modules or plugins that failed
+to load may appear. Times are printed by ``benchmarks/bench_slideshow.py``,
+never asserted here.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import browser_lab
+import numpy as np
+import pytest
+from playwright.sync_api import sync_playwright
+
+REPO = Path(__file__).resolve().parents[1]
+LECTURE = REPO / "notebooks" / "02-lens-distortion.ipynb"
+ARTIFACTS = REPO / "test-artifacts"
+OVERRIDE = REPO / "camcourse" / "data" / "camcourse-slideshow.json"
+INSTALLED_OVERRIDE = Path(sys.prefix) / "share" / "jupyter" / "lab" / "settings" / "overrides.d" / OVERRIDE.name
+SHORTCUTS = "@jupyterlab/shortcuts-extension:shortcuts"
+
+
+# Console messages that mean an extension did not load into the slideshow page.
+BROKEN_EXTENSION = re.compile(
+    r"shared module|shared scope|failed to create module|failed to activate|"
+    r"no provider for",
+    re.I,
+)
+
+# The slide on screen holds the explorer: its sliders and its picture, rendered as widgets.
+ON_SLIDE = """(cell) => {
+  const c = document.querySelectorAll('.jp-Cell')[cell];
+  if (!c || !c.closest('section.present')) return 'not on the current slide';
+  const area = c.querySelector('.jp-Cell-outputArea');
+  if (!area.querySelector('.jupyter-widgets .widget-slider .noUi-handle')) return 'no slider';
+  if (!area.querySelector('img, .jupyter-matplotlib-canvas-div canvas')) return 'no picture';
+  return 'ok';
+}"""
+
+# In the kernel: the explorer's first slider's parameter value, and an independent
+# drawing of a fresh explorer with the same settings (full canvas.draw()), base64 PNG.
+# As the explorer shows it: its text label is HTML beside the picture, not drawn, and
+# the inline backend's picture is cropped to the drawing (``crop``).
+REFERENCE = """
+import base64, io
+import numpy as np
+from PIL import Image
+_ref = type({var})(**{var}.params)
+if "label" in _ref.artists:
+    _ref.artists["label"].set_visible(False)
+_ref.fig.canvas.draw()
+_pixels = np.asarray(_ref.fig.canvas.buffer_rgba())
+if {var}._view is not None:
+    _pixels = _pixels[{var}.crop]
+_buf = io.BytesIO()
+Image.fromarray(np.ascontiguousarray(_pixels)).save(_buf, format="png")
+print(repr(float({var}.params["{param}"])))
+print(base64.b64encode(_buf.getvalue()).decode())
+_ref.close()
+"""
+
+
+def cell_index(nb: dict, marker: str) -> int:
+    """Index of the first code cell whose source contains ``marker``."""
+    for i, cell in enumerate(nb["cells"]):
+        if cell["cell_type"] == "code" and marker in "".join(cell["source"]):
+            return i
+    raise ValueError(f"no code cell contains {marker!r}")
+
+
+def open_slideshow(page, context, cell: int, timeout_s: float = 90):
+    """From a JupyterLab page that ran its notebook: open the slideshow at ``cell``'s slide.
+
+    Runs the ``RISE:slideshow`` command (what the toolbar button does: save,
+    then open ``/rise/<path>`` in a new tab), waits until the explorer in
+    ``cell`` is rendered on the current slide and returns the new page.
+    """
+    page.evaluate("(cell) => { window.__panel.content.activeCellIndex = cell; }", cell)
+    with context.expect_page(timeout=timeout_s * 1000) as new:
+        page.evaluate("() => window.jupyterapp.commands.execute('RISE:slideshow')")
+    slides = new.value
+    slides.set_viewport_size({"width": 1280, "height": 800})
+    slides.wait_for_selector(".reveal section.present", timeout=timeout_s * 1000)
+    deadline = time.monotonic() + timeout_s
+    status = None
+    while time.monotonic() < deadline:
+        status = slides.evaluate(ON_SLIDE, cell)
+        if status == "ok":
+            return slides
+        time.sleep(0.3)
+    raise AssertionError(f"the explorer in cell {cell} is not shown in the slideshow: {status}")
+
+
+def _rgb(png: bytes):
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+
+
+def _readout(slides, cell: int) -> str:
+    text = browser_lab.cell_area(slides, cell).locator(".widget-slider .widget-readout").first.inner_text()
+    return text.strip().replace("\u2212", "-")  # d3's format writes a minus sign, U+2212
+
+
+def check_explorer_in_slideshow(
+    tmp_path, notebooks: dict, name: str, cell: int, var: str, param: str, presses: int = 4
+):
+    """The shared body of the tests; returns the console messages of the slideshow page."""
+    assert INSTALLED_OVERRIDE.is_file() and INSTALLED_OVERRIDE.read_bytes() == OVERRIDE.read_bytes(), (
+        f"{INSTALLED_OVERRIDE} is missing or stale: the venv rules of the Makefile install it (make .venv/...-stamp)"
+    )
+    console = []
+    with browser_lab.Lab(tmp_path, notebooks) as lab, sync_playwright() as p:
+        browser = lab.launch(p)
+        try:
+            context = browser.new_context(viewport=browser_lab.VIEWPORT)
+            context.on("console", lambda m: console.append((m.page.url if m.page else "", m.type, m.text)))
+            page = context.new_page()
+            errors = browser_lab.open_and_run(page, lab, name)
+            assert not errors, f"kernel errors while running the notebook: {errors}"
+
+            slides = open_slideshow(page, context, cell)
+            assert "/rise/" in slides.url, slides.url
+            slides.evaluate(browser_lab.INSTALL_PROBES)
+            first = browser_lab.picture(slides, cell)
+            assert first is not None, "the explorer shows no picture in the slideshow"
+            before = _readout(slides, cell)
+
+            handle = browser_lab.slider_handle(slides, cell)
+            handle.focus()
+            for _ in range(presses):
+                assert browser_lab.press(slides, cell, "ArrowUp") is not None, (
+                    "a key press on the slider brought no new picture in the slideshow"
+                )
+            ARTIFACTS.mkdir(exist_ok=True)
+            slides.screenshot(path=str(ARTIFACTS / f"slideshow-{Path(name).stem}.png"))
+            after = _readout(slides, cell)
+            assert after != before, f"the slider did not move ({before} -> {after})"
+            assert float(after) > float(before), f"ArrowUp did not raise {param} ({before} -> {after})"
+            # The keys moved the slider, not the slideshow or the notebook's active cell.
+            assert slides.evaluate("() => document.activeElement.classList.contains('noUi-handle')")
+            assert slides.evaluate(ON_SLIDE, cell) == "ok", "the slideshow left the explorer's slide"
+
+            value_text, ref_b64 = (
+                browser_lab.kernel_run(page, REFERENCE.format(var=var, param=param)).strip().split("\n")
+            )
+            assert f"{float(value_text):.2f}" == after, (value_text, after)
+            ref_png = base64.b64decode(ref_b64)
+            ref, start = _rgb(ref_png), _rgb(first)
+            # The last update may still be on its way (the machine is shared): the picture
+            # has to settle on the reference drawing within a few seconds.
+            deadline = time.monotonic() + 10
+            while True:
+                shown_png = browser_lab.picture(slides, cell)
+                shown = _rgb(shown_png)
+                assert shown.shape == ref.shape, (shown.shape, ref.shape)
+                off = (np.abs(shown - ref).max(axis=-1) > 16).mean()
+                if off < 0.002 or time.monotonic() > deadline:
+                    break
+                time.sleep(0.2)
+            (ARTIFACTS / f"slideshow-{Path(name).stem}-shown.png").write_bytes(shown_png)
+            (ARTIFACTS / f"slideshow-{Path(name).stem}-reference.png").write_bytes(ref_png)
+            moved = (np.abs(start - ref).max(axis=-1) > 16).mean()
+            assert off < 0.002, f"the slide does not show the final value's drawing ({off:.4f} of pixels differ)"
+            assert moved > 0.005, f"the picture did not change ({moved:.4f} of pixels differ)"
+            errors = page.evaluate("() => window.__errors")
+            assert not errors, f"kernel errors from the widget callback: {errors}"
+        finally:
+            browser.close()
+    rise = [(t, text) for url, t, text in console if "/rise/" in url]
+    assert rise, "no console message from the slideshow page was recorded"
+    broken = [text for t, text in rise if BROKEN_EXTENSION.search(text)]
+    assert not broken, f"an extension did not load into the slideshow: {broken}"
+    return rise
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.skipif(not LECTURE.exists(), reason="notebooks/02-lens-distortion.ipynb is missing")
+def test_lecture_explorer_moves_in_the_slideshow(tmp_path, chromium):
+    """Lecture 2 as the lecturer shows it: the distortion explorer's k1 slider moved on its slide."""
+    nb = json.loads(LECTURE.read_text(encoding="utf-8"))
+    cell = cell_index(nb, "DistortionExplorer()")
+    check_explorer_in_slideshow(tmp_path, {LECTURE.name: nb}, LECTURE.name, cell, "explorer", "k1")
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_ipympl_explorer_moves_in_the_slideshow(tmp_path, chromium):
+    """The same under ``%matplotlib widget``: ipympl's canvas extension loads into the slideshow too."""
+    nb = browser_lab.code_notebook(
+        ["%matplotlib widget\nfrom camcourse import widgets", "ex = widgets.DistortionExplorer()\nex.widget"]
+    )
+    check_explorer_in_slideshow(tmp_path, {"ipympl.ipynb": nb}, "ipympl.ipynb", 1, "ex", "k1")
+
+
+def test_broken_extension_pattern_matches_what_rise_logged():
+    """The console filter recognises the messages the broken slideshow printed (jupyterlab_widgets 3.0.17)."""
+    seen = [
+        "Error: Shared module @jupyterlab/console doesn't exist in shared scope default",
+        "Failed to create module: package: @jupyter-widgets/jupyterlab-manager; module: ./extension",
+        "Plugin 'matplotlib-jupyter:main' failed to activate. TypeError: No provider for: "
+        "jupyter.extensions.jupyterWidgetRegistry.",
+    ]
+    assert all(BROKEN_EXTENSION.search(s) for s in seen)
+    assert not BROKEN_EXTENSION.search("Convert notebook /02-lens-distortion.ipynb to slideshow.")
+
+
+def _default_shortcuts() -> list[dict]:
+    """The keyboard shortcuts the installed JupyterLab declares in its settings schemas."""
+    import jupyterlab.commands
+
+    # JupyterLab's application directory: where the lab and the slideshow read their schemas from.
+    schemas = Path(jupyterlab.commands.get_app_dir()) / "schemas"
+    found = []
+    for path in schemas.rglob("*.json"):
+        found += json.loads(path.read_text(encoding="utf-8")).get("jupyter.lab.shortcuts", [])
+    assert found, f"no shortcuts found under {schemas}"
+    return found
+
+
+def test_override_disables_exactly_the_notebook_arrow_shortcuts():
+    """Each binding the override disables is one JupyterLab declares (else disabling it does nothing),
+    and each is declared again for everything except a focused slider handle."""
+    rules = json.loads(OVERRIDE.read_text(encoding="utf-8"))[SHORTCUTS]["shortcuts"]
+    defaults = {(b["command"], tuple(b["keys"]), b["selector"]) for b in _default_shortcuts()}
+    disabled = [r for r in rules if r.get("disabled")]
+    added = [r for r in rules if not r.get("disabled")]
+    assert {tuple(r["keys"]) for r in disabled} == {("ArrowUp",), ("ArrowDown",), ("ArrowLeft",), ("ArrowRight",)}
+    for r in disabled:
+        assert (r["command"], tuple(r["keys"]), r["selector"]) in defaults, f"JupyterLab has no default {r}"
+    assert sorted((r["command"], r["keys"]) for r in added) == sorted((r["command"], r["keys"]) for r in disabled)
+    for r in added:
+        twin = next(d for d in disabled if d["command"] == r["command"])
+        assert r["selector"] == twin["selector"] + ":not(.noUi-handle)", r
