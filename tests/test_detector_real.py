@@ -8,20 +8,22 @@ tests/test_features.py covers the same behaviour on rendered boards.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import cv2  # test-only cross-check
 import numpy as np
 import pytest
+from realsets import CRIT, SETS, stress
+from realsets import files as set_files
 
 from camcourse.calibration import calibrate_views
 from camcourse.features import find_checkerboard_corners
 from camcourse.targets import checkerboard
 from conftest import shared_data_dir
-from realsets import CRIT, SETS, stress
-from realsets import files as set_files
 
 DATA = shared_data_dir()
+# Every test here reads the photographs (data_dir), compares with OpenCV and takes seconds.
+pytestmark = [pytest.mark.cv2, pytest.mark.data, pytest.mark.slow]
 
 
 def files(name):
@@ -33,12 +35,12 @@ def real(data_dir, request):
     return request.param
 
 
-@lru_cache(maxsize=None)
+@cache
 def photo(path, kind="none"):
     return stress(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE), kind)
 
 
-@lru_cache(maxsize=None)
+@cache
 def opencv(path, inner, kind="none"):
     """``(classic, sb)``: each OpenCV detector's corners after cornerSubPix, or None."""
     u8 = photo(path, kind)
@@ -49,7 +51,7 @@ def opencv(path, inner, kind="none"):
     return tuple(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def ours(path, inner, kind="none"):
     try:
         return find_checkerboard_corners(photo(path, kind), inner)
@@ -179,6 +181,19 @@ def test_stressed_photographs(data_dir, name, kind):
                               {"jpeg10": 2.0, "blur3": 3.0}.get(kind, 1.0))
         assert np.isfinite(xi).all()
     assert not missed, "\n".join(missed)
+
+
+@pytest.mark.parametrize("photo_name, kind, finder", [("Image18.tif", "jpeg10", "classic")])
+def test_stressed_bouguet_photographs_opencv_finds(data_dir, photo_name, kind, finder):
+    # Outside the halves the stress test samples: Image18 at JPEG quality 10 loses a cluster
+    # of 13 candidates to the blocks; its holes are filled from the best-surrounded inward.
+    inner = SETS["bouguet"][2]
+    path = next(p for p in files("bouguet") if p.name == photo_name)
+    classic, sb = opencv(path, inner, kind)
+    assert (classic if finder == "classic" else sb) is not None     # the premise: OpenCV finds it
+    xi = ours(path, inner, kind)
+    assert not isinstance(xi, str), xi
+    check_no_wrong_corner(xi, opencv(path, inner), inner, max(photo(path, kind).shape), 2.0)
 
 
 @pytest.mark.parametrize("name", ["bouguet", "stereo"])

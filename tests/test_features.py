@@ -1,10 +1,11 @@
-"""Tests for camcourse.features: corner detection against rendered truth and OpenCV, and Figure 7's bias."""
+"""Tests for camcourse.features: corner detection against rendered truth and OpenCV, and Figure 7's bias.
 
-import os
-from functools import lru_cache
-from pathlib import Path
+OpenCV (a test-only cross-check) is imported inside the tests that use it, which are
+marked ``cv2``; the ones reading ``../shared/data`` take the ``data_dir`` fixture.
+"""
 
-import cv2  # test-only cross-check
+from functools import cache
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,13 +13,15 @@ from hypothesis import strategies as st
 from skimage.measure import EllipseModel
 
 from camcourse.camera import Camera
-from camcourse.features import (ellipse_centre_bias, ellipse_geometry, find_checkerboard_corners,
-                                refine_corners, saddle_response)
+from camcourse.features import (
+    ellipse_centre_bias,
+    ellipse_geometry,
+    find_checkerboard_corners,
+    refine_corners,
+    saddle_response,
+)
 from camcourse.imaging import look_at, render_checkerboard
 from camcourse.targets import checkerboard
-
-DATA = Path(os.environ.get("CAMCOURSE_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
-STEREO = DATA / "opencv_stereo"
 
 
 def posed_camera(rng, inner=(9, 6), roll=0.6, k_range=(-0.25, 0.1)):
@@ -41,7 +44,7 @@ KINDS = {"clean": {}, "noisy": {"noise": gaussian_noise(0.02)},
          "blurred": {"defocus": 2.5, "noise": gaussian_noise(0.02)}}
 
 
-@lru_cache(maxsize=None)
+@cache
 def render_views(seed, n, kind="clean"):
     """``n`` seeded 640 x 480 photographs of a 9 x 6 board and their true corners (cached, shared)."""
     rng = np.random.default_rng(seed)
@@ -115,16 +118,20 @@ def test_order_rows_top_to_bottom_when_symmetric(inner, roll):
 
 # --- cross-check with OpenCV ------------------------------------------------------------------
 
-CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 1e-3)
+# cornerSubPix's stop: cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30 iterations, 1e-3 px
+CRITERIA = (3, 30, 1e-3)
 
 
 def opencv_corners(u8, inner, win):
+    import cv2
+
     ok, c = cv2.findChessboardCorners(u8, inner)
     if not ok:
         return None
     return cv2.cornerSubPix(u8, c, (win, win), (-1, -1), CRITERIA).reshape(-1, 2)
 
 
+@pytest.mark.cv2
 def test_agrees_with_opencv_on_rendered_images():
     for img, truth in render_views(0, 4)[1:3]:
         u8 = np.round(img * 255).astype(np.uint8)
@@ -138,11 +145,14 @@ def test_agrees_with_opencv_on_rendered_images():
             np.linalg.norm(ref - truth, axis=1))
 
 
-@pytest.mark.skipif(not STEREO.is_dir(), reason=f"real photographs not available at {STEREO}")
-def test_agrees_with_opencv_on_real_photographs():
+@pytest.mark.cv2
+@pytest.mark.slow
+def test_agrees_with_opencv_on_real_photographs(data_dir):
+    import cv2
+
     W = checkerboard((9, 6), 1.0).astype(np.float32)
     ours_all, ref_all, d_all = [], [], []
-    for path in sorted(STEREO.glob("left*.jpg")):
+    for path in sorted((data_dir / "opencv_stereo").glob("left*.jpg")):
         u8 = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         ref = opencv_corners(u8, (9, 6), 7)
         if ref is None:
@@ -205,8 +215,14 @@ def test_bad_input(image, inner, match):
 def test_bad_keywords():
     with pytest.raises(ValueError, match="sigma must be > 0"):
         find_checkerboard_corners(np.zeros((20, 20)), (3, 3), sigma=0.0)
-    with pytest.raises(ValueError, match="window must be an integer >= 2 or None"):
+    with pytest.raises(ValueError, match="window must be an integer >= 2"):
         find_checkerboard_corners(np.zeros((20, 20)), (3, 3), window=1.5)
+    # A bool is not a count (issue 14: the integer arguments share _validate's rule).
+    for name in ("max_seeds", "window"):
+        with pytest.raises(ValueError, match=f"{name} must be an integer >= "):
+            find_checkerboard_corners(np.zeros((20, 20)), (3, 3), **{name: True})
+    with pytest.raises(ValueError, match="refine_sigma must be > 0"):
+        find_checkerboard_corners(np.zeros((20, 20)), (3, 3), refine_sigma=-1.0)
     with pytest.raises(ValueError, match="window must be an integer >= 2"):
         refine_corners(np.zeros((20, 20)), [[10.0, 10.0]], 1)
     with pytest.raises(ValueError, match=r"xi must have shape \(N, 2\)"):
@@ -388,17 +404,17 @@ def test_missed_corners_are_filled_from_the_lattice(monkeypatch):
     assert e.max() < 0.2
 
 
-BOUGUET = DATA / "bouguet_calib_example"
+@pytest.mark.cv2
+@pytest.mark.slow
+def test_bouguet_photographs_calibrate_consistently(data_dir):
+    import cv2
 
-
-@pytest.mark.skipif(not BOUGUET.is_dir(), reason=f"Bouguet's example images not available at {BOUGUET}")
-def test_bouguet_photographs_calibrate_consistently():
     # Harder photographs (12 x 13 inner corners, 30 mm squares, small cells, occluding hands):
     # OpenCV's detector finds 12 of the 20 boards. Whatever we return must be right: a
     # calibration through all of it fits every view to a fraction of a pixel.
     W = checkerboard((12, 13), 30.0).astype(np.float32)
     found = []
-    for path in sorted(BOUGUET.glob("Image*.tif")):
+    for path in sorted((data_dir / "bouguet_calib_example").glob("Image*.tif")):
         u8 = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         try:
             found.append(find_checkerboard_corners(u8, (12, 13)))
@@ -440,13 +456,26 @@ STRESSED = {
     "gradient": lambda img, xx, yy: img * (0.25 + 0.75 * xx / img.shape[1]),
     "gamma": lambda img, xx, yy: np.clip(img, 0, 1) ** 0.5,
     "spot": lambda img, xx, yy: img + 0.6 * np.exp(-((xx - 300) ** 2 + (yy - 220) ** 2) / (2 * 64.0 ** 2)),
-    "jpeg10": lambda img, xx, yy: cv2.imdecode(cv2.imencode(".jpg", _u8(img), [cv2.IMWRITE_JPEG_QUALITY, 10])[1],
-                                               cv2.IMREAD_GRAYSCALE) / 255.0,
-    "blur3": lambda img, xx, yy: cv2.GaussianBlur(img, (0, 0), 3),
+    "jpeg10": lambda img, xx, yy: _opencv_jpeg10(img),
+    "blur3": lambda img, xx, yy: _opencv_blur3(img),
 }
 
 
-@pytest.mark.parametrize("kind", list(STRESSED))
+def _opencv_blur3(img):
+    import cv2
+
+    return cv2.GaussianBlur(img, (0, 0), 3)
+
+
+def _opencv_jpeg10(img):
+    import cv2
+
+    return cv2.imdecode(cv2.imencode(".jpg", _u8(img), [cv2.IMWRITE_JPEG_QUALITY, 10])[1],
+                        cv2.IMREAD_GRAYSCALE) / 255.0
+
+
+@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.cv2) if k in ("jpeg10", "blur3") else k
+                                  for k in STRESSED])
 def test_stressed_renders_are_found_accurately(kind):
     yy, xx = np.mgrid[0:480, 0:640]
     for img, truth in render_views(0, 3, "noisy"):
@@ -456,6 +485,7 @@ def test_stressed_renders_are_found_accurately(kind):
         assert e.max() < (0.5 if kind in ("jpeg10", "blur3", "spot") else 0.25), (kind, e.max())
 
 
+@pytest.mark.slow
 def test_no_fixed_pixel_scale_2560_by_1920():
     # The same view at four times the pixel count (a phone-size picture): found, and as accurate
     # in units of the square.
@@ -563,8 +593,11 @@ def test_partial_views_calibrate():
     np.testing.assert_allclose(ours.s, exact.s, rtol=0.01)
 
 
+@pytest.mark.cv2
 @pytest.mark.parametrize("k1", [0.4, 0.47])
 def test_strong_distortion_is_found_where_opencv_finds_it(k1):
+    import cv2
+
     # OpenCV's own sub-pixel test range of strong radial distortion; the local homographies of
     # the lattice absorb it.
     W = checkerboard((9, 6), 1.0)

@@ -63,11 +63,11 @@ image.
 
 from __future__ import annotations
 
+from . import candidates, circles, detector, lattice, refinement  # noqa: F401  (the stages)
 from .candidates import saddle_response
 from .circles import EllipseGeometry, ellipse_centre_bias, ellipse_geometry
 from .detector import find_checkerboard_corners
 from .refinement import refine_corners
-from . import candidates, circles, detector, lattice, refinement  # noqa: F401  (the stages)
 
 __all__ = [
     "find_checkerboard_corners",

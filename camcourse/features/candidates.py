@@ -11,7 +11,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.feature import hessian_matrix
 
-from .._validate import as_finite_scalar, as_positive
+from .._validate import as_positive_scalar
 from ._image import _as_image, _bilinear, _block_mean
 
 __all__ = ["saddle_response"]
@@ -31,11 +31,13 @@ NORMALISE_MIN_SIGMA = 8.0
 #: Floor of the local spread, as a fraction of its 90th percentile, so that flat walls
 #: and the board's margin are not blown up to full contrast noise.
 SPREAD_FLOOR = 0.2
+SPREAD_PERCENTILE = 90
 #: Non-maximum suppression radius of the saddle response, level pixels.
 PEAK_RADIUS = 2
 #: Saddle responses below this fraction of the strongest (its 99.5th percentile, so
 #: that one sharp outlier cannot set the scale) are not candidates.
 RESPONSE_FRACTION = 0.01
+RESPONSE_PERCENTILE = 99.5
 #: Radius of the ring on which point symmetry is tested, level pixels: outside the
 #: smoothed core of the corner, inside the four cells around it.
 RING_RADIUS = 3.5
@@ -54,6 +56,12 @@ CENTRE_MAX = 1.2
 #: Smallest contrast, as a fraction of the 90th percentile of the symmetric
 #: candidates' contrast.
 CONTRAST_FRACTION = 0.15
+CONTRAST_PERCENTILE = 90
+#: A first look at the unshifted ring drops the clear non-corners before the nine-shift
+#: test: it allows PRESCREEN_ODD times ODD_MAX and BALANCE_SLACK around BALANCE_RANGE
+#: (an unshifted ring 0.7 px off the corner scores up to about twice the shifted one).
+PRESCREEN_ODD = 2.0
+BALANCE_SLACK = 0.1
 
 def saddle_response(image, sigma=1.5):
     """Saddle strength ``max(0, -det H)`` of the Gaussian-smoothed image (step 1 of the detector).
@@ -86,7 +94,7 @@ def saddle_response(image, sigma=1.5):
     True
     """
     img = _as_image(image)
-    sigma = as_positive(as_finite_scalar(sigma, "sigma"), "sigma")
+    sigma = as_positive_scalar(sigma, "sigma")
     Hrr, Hrc, Hcc = hessian_matrix(img, sigma=sigma, order="rc", mode="nearest",
                                    use_gaussian_derivatives=False)
     return np.maximum(Hrc * Hrc - Hrr * Hcc, 0.0)
@@ -143,7 +151,7 @@ def _normalise(level, sigma=SMOOTH_SIGMA):
     mean = _wide_blur(level, s)
     dev = level - mean
     spread = np.sqrt(np.maximum(_wide_blur(dev * dev, s), 0))
-    spread = np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], 90) + 1e-12)
+    spread = np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], SPREAD_PERCENTILE) + 1e-12)
     # Kept in single precision: the saddle response and the ring tests need no more, and
     # every full-size pass over the level costs half as much.
     return ndimage.gaussian_filter(dev / spread, sigma, mode="nearest", truncate=3.0)
@@ -226,7 +234,7 @@ def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
     val = R[rr, cc]
     if not len(val):
         return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-    keep = val > RESPONSE_FRACTION * np.percentile(val, 99.5)
+    keep = val > RESPONSE_FRACTION * np.percentile(val, RESPONSE_PERCENTILE)
     rr, cc, val = rr[keep], cc[keep], val[keep]
     if len(val) > max_candidates:
         top = np.argpartition(-val, max_candidates)[:max_candidates]
@@ -240,11 +248,12 @@ def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
     P = np.stack([cc + dc, rr + dr], axis=-1).astype(float)
     # A cheap first look at the ring, unshifted, drops the clear non-corners.
     odd0, _, bal0, _ = _ring_scores(smooth, P, radius)
-    near = (odd0 < 2 * ODD_MAX) & (bal0 > BALANCE_RANGE[0] - 0.1) & (bal0 < BALANCE_RANGE[1] + 0.1)
+    near = ((odd0 < PRESCREEN_ODD * ODD_MAX) & (bal0 > BALANCE_RANGE[0] - BALANCE_SLACK)
+            & (bal0 < BALANCE_RANGE[1] + BALANCE_SLACK))
     P = P[near]
     (odd, contrast, balance, centre), _ = _best_ring_scores(smooth, P, radius)
     good = ((odd < ODD_MAX) & (balance > BALANCE_RANGE[0]) & (balance < BALANCE_RANGE[1])
             & (centre < CENTRE_MAX))
     if good.any():
-        good &= contrast >= CONTRAST_FRACTION * np.percentile(contrast[good], 90)
+        good &= contrast >= CONTRAST_FRACTION * np.percentile(contrast[good], CONTRAST_PERCENTILE)
     return P[good], contrast[good], odd[good]

@@ -10,15 +10,11 @@ picture, on crops around the corners.
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .._validate import as_finite_scalar, as_positive
-from ..camera import Camera  # noqa: F401  (used by the doctests)
-from ..targets import _grid_size
+from .._validate import as_bool, as_int_at_least, as_int_pair, as_positive_scalar
 from . import lattice
 from ._image import _as_image, _bilinear, _block_mean, _to_full
 from .candidates import RING_RADIUS, SMOOTH_SIGMA, _best_ring_scores, _candidates, _normalise, _ring_scores
@@ -32,8 +28,10 @@ LEVEL_SIZE = 1000
 LEVEL_MIN = 64
 #: Seeds (strongest candidates not yet in a lattice) tried per level before giving up.
 MAX_SEEDS = 12
-#: Candidates kept per expected corner (the strongest saddles); clutter rarely needs more.
+#: Candidates kept per expected corner (the strongest saddles), plus a few for small
+#: boards in clutter; clutter rarely needs more.
 CANDIDATES_PER_CORNER = 12
+CANDIDATES_EXTRA = 200
 #: Missing corners a lattice may have and still be completed from its neighbours (a
 #: twentieth of the board, at least 2: glare, a speck, a blurred patch).
 FILL_FRACTION = 0.1
@@ -49,6 +47,13 @@ HOLE_MOVE = 0.15
 #: level pixel): a corner that wants to go further has locked onto something else.
 CAP_PIXELS = 1.5
 CAP_FRACTION = 0.05
+#: Half-width bounds (level pixels) of the refinement windows on a pyramid level (hole
+#: filling, the pass before full resolution): the level is already smoothed, so a smaller
+#: floor than full resolution's keeps the windows inside small cells.
+LEVEL_WINDOW = (3, 12)
+#: Smallest distance (pixels) of a corner from the picture's border for the final
+#: refinement: its window must have room for a half-width of at least 2.
+BORDER_ROOM = 2
 #: Refinement methods (step 4).
 REFINE_METHODS = ("saddle", "lines")
 
@@ -144,13 +149,25 @@ def find_checkerboard_corners(image, inner_corners, partial=False, *, mask=None,
     ((54, 2), True)
     """
     img = _as_image(image)
-    cols, rows = _grid_size(inner_corners, "inner_corners", 2)
-    sigma = as_positive(as_finite_scalar(sigma, "sigma"), "sigma")
-    refine_sigma = as_positive(as_finite_scalar(refine_sigma, "refine_sigma"), "refine_sigma")
-    if not (isinstance(max_seeds, (numbers.Integral, np.integer)) and max_seeds >= 1):
-        raise ValueError(f"max_seeds must be a positive integer, got {max_seeds!r}")
-    if not isinstance(partial, (bool, np.bool_)):
-        raise ValueError(f"partial must be True or False, got {partial!r}")
+    cols, rows = as_int_pair(inner_corners, "inner_corners", "(cols, rows)", 2)
+    partial = as_bool(partial, "partial")
+    opts = _options(img, mask, sigma, window, refine, refine_sigma, max_seeds)
+    seen = []
+    found = _search_full(img, cols, rows, opts, seen)
+    if found is not None:
+        return (found, np.arange(cols * rows)) if partial else found
+    if partial:
+        found = _search_partial(img, cols, rows, opts, seen)
+        if found is not None:
+            return found
+    if not seen:
+        raise ValueError(f"image {img.shape} is too small to search for a {cols} x {rows} checkerboard")
+    raise ValueError(f"checkerboard not found or only partly visible (expected {cols} x {rows} = {cols * rows} "
+                     f"inner corners): " + "; ".join(seen))
+
+
+def _options(img, mask, sigma, window, refine, refine_sigma, max_seeds):
+    """The keyword arguments of :func:`find_checkerboard_corners`, checked, as a dict."""
     if refine not in REFINE_METHODS:
         raise ValueError(f"refine must be one of {REFINE_METHODS}, got {refine!r}")
     if mask is not None:
@@ -158,35 +175,45 @@ def find_checkerboard_corners(image, inner_corners, partial=False, *, mask=None,
         if mask.shape != img.shape or mask.dtype != bool:
             raise ValueError(f"mask must be a boolean array of the image's shape {img.shape}, got "
                              f"{mask.dtype} array of shape {mask.shape}")
-    if window is not None and not (isinstance(window, (numbers.Integral, np.integer)) and window >= 2):
-        raise ValueError(f"window must be an integer >= 2 or None, got {window!r}")
-    n = cols * rows
-    seen = []
+    return dict(mask=mask, sigma=as_positive_scalar(sigma, "sigma"),
+                window=None if window is None else as_int_at_least(window, 2, "window"),
+                refine=refine, refine_sigma=as_positive_scalar(refine_sigma, "refine_sigma"),
+                max_seeds=as_int_at_least(max_seeds, 1, "max_seeds"))
+
+
+def _search_full(img, cols, rows, opts, seen):
+    """The complete board, refined, from the first pyramid level that gives one; else None.
+
+    What each level saw is appended to ``seen``.
+    """
     for f in _levels(img.shape):
         where = f"at 1/{f} scale" if f > 1 else "at full scale"
         try:
             # Each complete lattice on the level in turn (another 9 x 6 board on a monitor
             # in the background may come first and fail the refinement).
-            for xi_level, smooth in _detect_on_level(img, f, cols, rows, mask, sigma, max_seeds):
+            for xi_level, smooth in _detect_on_level(img, f, cols, rows, opts["mask"], opts["sigma"],
+                                                     opts["max_seeds"]):
                 try:
-                    xi = _refine_board(img, smooth, f, xi_level, rows, cols, window, refine, refine_sigma)
+                    return _refine_board(img, smooth, f, xi_level, rows, cols, opts["window"], opts["refine"],
+                                         opts["refine_sigma"])
                 except _Miss as miss:
                     seen.append(f"{where}: {miss}")
-                    continue
-                return (xi, np.arange(n)) if partial else xi
         except _Miss as miss:
             seen.append(f"{where}: {miss}")
-    if partial:
-        for f in _levels(img.shape):
-            try:
-                xi_level, index, smooth = _detect_partial(img, f, cols, rows, mask, sigma, max_seeds)
-                return _refine_partial(img, smooth, f, xi_level, index, cols, rows, window, refine_sigma)
-            except _Miss as miss:
-                seen.append(f"as a partial view at 1/{f} scale: {miss}")
-    if not seen:
-        raise ValueError(f"image {img.shape} is too small to search for a {cols} x {rows} checkerboard")
-    raise ValueError(f"checkerboard not found or only partly visible (expected {cols} x {rows} = {n} inner "
-                     f"corners): " + "; ".join(seen))
+    return None
+
+
+def _search_partial(img, cols, rows, opts, seen):
+    """``(xi, index)`` of the visible part of the board from the first level that indexes it; else None."""
+    for f in _levels(img.shape):
+        try:
+            xi_level, index, smooth = _detect_partial(img, f, cols, rows, opts["mask"], opts["sigma"],
+                                                      opts["max_seeds"])
+            return _refine_partial(img, smooth, f, xi_level, index, cols, rows, opts["window"],
+                                   opts["refine_sigma"])
+        except _Miss as miss:
+            seen.append(f"as a partial view at 1/{f} scale: {miss}")
+    return None
 
 
 def _level_candidates(img, f, n, mask, sigma):
@@ -199,7 +226,7 @@ def _level_candidates(img, f, n, mask, sigma):
     if mask is not None:
         m = _block_mean(mask.astype(float), f) > 0.999
         lmask = ndimage.binary_erosion(m, iterations=max(1, int(round(2 * sigma))))
-    P, contrast, odd = _candidates(smooth, CANDIDATES_PER_CORNER * n + 200, lmask, radius)
+    P, contrast, odd = _candidates(smooth, CANDIDATES_PER_CORNER * n + CANDIDATES_EXTRA, lmask, radius)
     return level, smooth, radius, P, contrast, odd
 
 
@@ -293,7 +320,7 @@ def _fill_holes(X, ok, contrast, smooth, radius, what):
 
     ok = ok.copy()
     med = np.median(contrast)
-    for _ in range(max(X.shape[:2])):
+    for _ in range(int((~ok).sum()) + 1):
         holes = np.argwhere(~ok)
         if not len(holes):
             return X
@@ -301,8 +328,11 @@ def _fill_holes(X, ok, contrast, smooth, radius, what):
         go = np.isfinite(pred[:, 0])
         if not go.any():
             break
+        # The best-surrounded holes first: in a cluster of holes (a patch of JPEG blocks or
+        # glare) the inner ones are predicted from the filled outer ones.
+        go &= count >= count[go].max()
         holes, pred, spacing = holes[go], pred[go], spacing[go]
-        new, runaway = _refine_saddle(smooth, pred, _windows(spacing, 3, 12), HOLE_MOVE * spacing, 0.0)
+        new, runaway = _refine_saddle(smooth, pred, _windows(spacing, *LEVEL_WINDOW), HOLE_MOVE * spacing, 0.0)
         (odd, con, _, _), _ = _best_ring_scores(smooth, new, radius)
         good = ~runaway & (odd < HOLE_ODD_MAX) & (con > HOLE_CONTRAST * med)
         if not good.all():
@@ -317,11 +347,12 @@ def _fill_holes(X, ok, contrast, smooth, radius, what):
 def _refine_board(img, smooth, f, xi_level, rows, cols, window, refine, refine_sigma):
     """Step 4 at full resolution (after a pass on the level when ``f > 1``); checks every corner again."""
     if f > 1:
-        xi_level = _refine_capped(smooth, xi_level, rows, cols, None, 0.0, (3, 12), 1.0, "on the level")
+        xi_level = _refine_capped(smooth, xi_level, rows, cols, None, 0.0, LEVEL_WINDOW, 1.0, "on the level")
     xi = _to_full(xi_level, f)
     room = np.floor(np.minimum(xi, np.array(img.shape[::-1]) - 1 - xi).min(axis=1)).astype(int) - 1
-    if np.any(room < 2):
-        raise _Miss(f"{int(np.sum(room < 2))} of its corners are within 3 pixels of the image border")
+    if np.any(room < BORDER_ROOM):
+        raise _Miss(f"{int(np.sum(room < BORDER_ROOM))} of its corners are within {BORDER_ROOM + 1} pixels of "
+                    f"the image border")
     if refine == "saddle":
         # The level's estimate is within about a level pixel: a full-resolution move of more
         # than about f pixels is a corner locking onto something else.
@@ -397,6 +428,13 @@ PARTIAL_MIN = 6
 #: rendered boards and below 0.25 on 99 % of the real photographs' corners.
 PARTIAL_RING = 0.4
 PARTIAL_ODD_MAX = 0.3
+#: A hole of a partial lattice is filled only when at least this many of the 24 nodes
+#: around it are known: at the lattice's open sides a prediction from one side only
+#: extrapolates into the occluder.
+PARTIAL_HOLE_NEIGHBOURS = 8
+#: The cells of a partial lattice must alternate dark and light in at least this
+#: fraction of its complete cells (a lattice grown onto the occluder does not).
+PARTIAL_COLOUR_AGREEMENT = 0.9
 #: The board's edge test on a side of a partial lattice: the cells just beyond the side
 #: must alternate dark and light (the board's outer squares), each differing from the
 #: mid-level by at least this fraction of the lattice's cell contrast ...
@@ -449,11 +487,11 @@ def _fill_verified_holes(X, ok, contrast, smooth, radius):
     if not len(holes):
         return X, ok
     pred, spacing, count = lattice._neighbour_predictions(X, ok, holes)
-    go = np.isfinite(pred[:, 0]) & (count >= 8)
+    go = np.isfinite(pred[:, 0]) & (count >= PARTIAL_HOLE_NEIGHBOURS)
     if not go.any():
         return X, ok
     holes, pred, spacing = holes[go], pred[go], spacing[go]
-    new, runaway = _refine_saddle(smooth, pred, _windows(spacing, 3, 12), HOLE_MOVE * spacing, 0.0)
+    new, runaway = _refine_saddle(smooth, pred, _windows(spacing, *LEVEL_WINDOW), HOLE_MOVE * spacing, 0.0)
     (odd, con, _, _), _ = _best_ring_scores(smooth, new, radius)
     good = ~runaway & (odd < HOLE_ODD_MAX) & (con > HOLE_CONTRAST * med)
     X, ok = X.copy(), ok.copy()
@@ -483,7 +521,7 @@ def _index_partial(X, ok, smooth, cols, rows, what):
     dark = 0 if m0 < m1 else 1                          # parity of the dark cells
     mid, amp = 0.5 * (m0 + m1), 0.5 * abs(m1 - m0)
     agree = ((shade < mid) == (parity == dark))[known]
-    if not np.isfinite(amp) or amp <= 0 or agree.mean() < 0.9:
+    if not np.isfinite(amp) or amp <= 0 or agree.mean() < PARTIAL_COLOUR_AGREEMENT:
         raise _Miss(f"{what}; its cells do not alternate dark and light")
     edges = _board_edges(X, ok, smooth, dark, mid, amp)          # top, bottom, left, right
     placements = []
@@ -495,7 +533,7 @@ def _index_partial(X, ok, smooth, cols, rows, what):
             continue
         for fr in (1, -1):
             for fc in (1, -1):
-                Z, Zok = Y[::fr, ::fc], Yok[::fr, ::fc]
+                Z = Y[::fr, ::fc]
                 top, bottom = (E[0], E[1]) if fr == 1 else (E[1], E[0])
                 left, right = (E[2], E[3]) if fc == 1 else (E[3], E[2])
                 # Flipping an odd number of cells along an axis moves the dark parity.
@@ -602,7 +640,7 @@ def _refine_partial(img, smooth, f, xi_level, index, cols, rows, window, refine_
         d[sl_b] = np.minimum(d[sl_b], D)
     sp = d.reshape(-1)[index]
     if f > 1:
-        xi_level, run = _refine_saddle(smooth, xi_level, _windows(sp, 3, 12), CAP_PIXELS + CAP_FRACTION * sp, 0.0)
+        xi_level, run = _refine_saddle(smooth, xi_level, _windows(sp, *LEVEL_WINDOW), CAP_PIXELS + CAP_FRACTION * sp, 0.0)
         xi_level[run] = np.nan
     xi = _to_full(xi_level, f)
     sp = sp * f

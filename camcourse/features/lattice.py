@@ -29,6 +29,18 @@ CHECK_RADIUS = 2
 #: corner snapped to the wrong candidate is off by a third of the spacing or more; lens
 #: distortion bends a 5 x 5 block by a few hundredths.
 CHECK_TOLERANCE = 0.12
+#: A homography has 8 degrees of freedom (4 points); a prediction needs one neighbour more,
+#: so that a single wrong neighbour shows as a misfit instead of being fitted exactly.
+MIN_NEIGHBOURS = 5
+#: The seed's lattice directions: among its INITIAL_NEIGHBOURS nearest candidates that pass
+#: the edge test, the nearest, and the nearest one at least asin(STEP_MIN_SINE) = 30 degrees
+#: away from it and less than STEP_LENGTH_RATIO times as long (perspective rarely does more).
+INITIAL_NEIGHBOURS = 8
+STEP_MIN_SINE = 0.5
+STEP_LENGTH_RATIO = 2.0
+#: Orientations whose light-minus-dark contrast is within this fraction of the largest
+#: contrast are tied (the colours cannot tell them apart: a symmetric board).
+COLOUR_TIE = 0.25
 
 
 def _edge_ok(smooth, a, b, amp):
@@ -46,7 +58,7 @@ def _initial_steps(P, k, tree, smooth, amp):
 
     Returns ``(a, b)`` or None.
     """
-    m = min(9, len(P))
+    m = min(INITIAL_NEIGHBOURS + 1, len(P))               # the query returns the seed itself first
     _, nb = tree.query(P[k], m)
     nb = np.atleast_1d(nb)[1:]
     nb = nb[nb < len(P)]
@@ -62,7 +74,7 @@ def _initial_steps(P, k, tree, smooth, amp):
     a = V[0]
     sin = (a[0] * V[:, 1] - a[1] * V[:, 0]) / (L * L[0])
     # Near perpendicular and of similar length: the lattice's second direction.
-    cand = np.flatnonzero((np.abs(sin) > 0.5) & (L < 2 * L[0]))
+    cand = np.flatnonzero((np.abs(sin) > STEP_MIN_SINE) & (L < STEP_LENGTH_RATIO * L[0]))
     if not len(cand):
         return None
     return a, V[cand[0]]
@@ -154,7 +166,7 @@ def _neighbour_predictions(X, valid, targets, radius=CHECK_RADIUS):
 
     ``X : (ni, nj, 2)`` positions (anything where not ``valid``), ``targets : (M, 2)``
     lattice indices. Returns ``(pred, spacing, count)``: ``(M, 2)`` predictions (NaN
-    with fewer than 5 neighbours), the neighbours' mean spacing and their number.
+    with fewer than ``MIN_NEIGHBOURS`` neighbours), the neighbours' mean spacing and their number.
     """
     ni, nj = valid.shape
     d = np.arange(-radius, radius + 1)
@@ -175,7 +187,7 @@ def _neighbour_predictions(X, valid, targets, radius=CHECK_RADIUS):
     H = _fit_homographies(U, (Xn - centre[:, None]) / scale[:, None, None], w)
     with np.errstate(divide="ignore", invalid="ignore"):
         pred = H[:, :2, 2] / H[:, 2:, 2] * scale[:, None] + centre
-    pred[count < 5] = np.nan
+    pred[count < MIN_NEIGHBOURS] = np.nan
     return pred, spacing, count
 
 
@@ -254,7 +266,7 @@ def _orient(P, G, cols, rows, smooth):
     # Colours decide when they differ; ties (symmetric boards) go to the top-to-bottom rule.
     best = contrasts.max()
     spread = np.abs(contrasts).max()
-    tied = np.flatnonzero(contrasts >= best - 0.25 * spread)
+    tied = np.flatnonzero(contrasts >= best - COLOUR_TIE * spread)
     winner = tied[np.argmax(np.array(downs)[tied])]
     return keep[winner][0]
 

@@ -6,7 +6,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import gaussian
 
-from .._validate import as_finite_scalar, as_int_in_range, as_points, as_positive
+from .._validate import as_int_in_range, as_points, as_positive_scalar
 from ._image import _as_image, _sample
 
 __all__ = ["refine_corners"]
@@ -73,9 +73,9 @@ def refine_corners(image, xi, window=5, *, sigma=1.5, max_iterations=20, tol=1e-
     h = np.broadcast_to(h, (len(q),))
     if not (np.issubdtype(h.dtype, np.integer) and np.all(h >= 2)):
         raise ValueError(f"window must be an integer >= 2 (or one per corner), got {window!r}")
-    sigma = as_positive(as_finite_scalar(sigma, "sigma"), "sigma")
+    sigma = as_positive_scalar(sigma, "sigma")
     max_iterations = as_int_in_range(max_iterations, "max_iterations", 1, 10_000)
-    tol = as_positive(as_finite_scalar(tol, "tol"), "tol")
+    tol = as_positive_scalar(tol, "tol")
     if len(q) == 0:
         return q
     return _refine(_gradient_splines(img, sigma), q, h, max_iterations, tol)
@@ -344,6 +344,9 @@ PROFILE_MAX = 0.3
 PROFILE_SAMPLES = 15
 #: then a straight line fitted to each edge's points and the two lines intersected.
 LINE_ITERATIONS = 4
+#: Two edge lines meeting at less than asin(LINES_MIN_SINE), about 12 degrees, give no
+#: reliable intersection; the corner keeps its estimate.
+LINES_MIN_SINE = 0.2
 
 
 def _refine_lines(img, q, dirs, spacing, height, cap, presmooth=PRESMOOTH_SIGMA):
@@ -390,7 +393,7 @@ def _refine_lines(img, q, dirs, spacing, height, cap, presmooth=PRESMOOTH_SIGMA)
         # Intersection: c1 + a d1 = c2 + b d2.
         A = np.stack([d1, -d2], axis=-1)
         det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
-        ok = np.abs(det) > 0.2
+        ok = np.abs(det) > LINES_MIN_SINE
         ab = np.zeros((N, 2))
         ab[ok] = np.linalg.solve(A[ok], (c2 - c1)[ok][..., None])[..., 0]
         new = np.where(ok[:, None], c1 + ab[:, :1] * d1, q)
