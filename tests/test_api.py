@@ -297,7 +297,6 @@ NUMPYDOC_WAIVED: dict[str, str] = {
     "camcourse.calibio.photos_from_upload:PR08": "parameter description in lower case",
     # Public (in __all__) without a docstring since the split of batch.py and sandbox.py.
     # Owner: grading.
-    "camcourse.grading.judge.judge_question:GL08": "no docstring",
     "camcourse.grading.judge.expected_outputs:GL08": "no docstring",
     "camcourse.grading.report.csv_text:GL08": "no docstring",
     "camcourse.grading.report.feedback_path:GL08": "no docstring",
