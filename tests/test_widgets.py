@@ -713,7 +713,57 @@ def test_failed_computation_leaves_the_explorer_unchanged(monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("simulated failure")
 
-    monkeypatch.setattr(widgets.optics, "blur_by_depth", broken)
+    from camcourse import optics
+
+    monkeypatch.setattr(optics, "blur_by_depth", broken)
     with pytest.raises(RuntimeError, match="simulated failure"):
         ex.update(f_number=8.0)
     assert ex.params["f_number"] == 4.0 and ex.values is values
+
+
+# --------------------------------------------------------------------------------------
+# camcourse.scenes: the synthetic scenes of the figures and explorers
+# --------------------------------------------------------------------------------------
+
+def test_bookshelf_books_at_equal_steps_of_inverse_depth():
+    from camcourse import scenes
+
+    image, depth, book_depths, focus = scenes.bookshelf((96, 160), 700.0, 9000.0, (18, 27), seed=0)
+    assert image.shape == (96, 160, 3) and depth.shape == (96, 160)
+    assert book_depths[0] == pytest.approx(700.0) and book_depths[-1] == pytest.approx(9000.0)
+    np.testing.assert_allclose(np.diff(1 / book_depths), (1 / 9000 - 1 / 700) / (len(book_depths) - 1))
+    assert set(np.unique(depth)) == set(book_depths) | {1.25 * 9000.0}
+    # The focused book: white with black bands every third row, nothing else.
+    on_book = depth == book_depths[focus]
+    assert set(np.unique(image[on_book])) <= {0.0, 0.6, 1.0}   # 0.6: its spine's edge
+    assert 0.3 < (image[on_book][:, 0] == 0.0).mean() < 0.7
+
+
+def test_figures_and_aperture_explorer_photograph_one_bookshelf():
+    """Figure 1(b,c) and the explorer call the same scene function (the explorer: smaller, in grey)."""
+    from camcourse import scenes
+    from camcourse.figures import _scene
+
+    fig_scene = _scene._bookshelf_scene()
+    for a, b in zip(fig_scene, scenes.bookshelf(seed=_scene.SEED)):
+        np.testing.assert_array_equal(a, b)
+    ex = ApertureExplorer()
+    rgb, depth, book_depths, focus = scenes.bookshelf((96, 160), 700.0, 9000.0, (18, 27), seed=0)
+    np.testing.assert_allclose(ex.scene, rgb @ [0.2126, 0.7152, 0.0722])
+    np.testing.assert_array_equal(ex.depth, depth)
+    np.testing.assert_array_equal(ex.layer_depths, book_depths)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda s: s.bookshelf(shape=(10, 240)), r"shape must be a pair \(rows, columns\) of integers >= 16"),
+    (lambda s: s.bookshelf(near=5000.0, far=4000.0), "near must be less than far"),
+    (lambda s: s.bookshelf(near=-1.0), "near must be > 0"),
+    (lambda s: s.bookshelf(book_width=(9, 9)), "book_width must be"),
+    (lambda s: s.grey_chart((96, 100)), "at least 160 columns"),
+    (lambda s: s.colour_chart((4, 128)), "shape must be a pair"),
+])
+def test_scenes_bad_input(call, match):
+    from camcourse import scenes
+
+    with pytest.raises(ValueError, match=match):
+        call(scenes)

@@ -1,0 +1,120 @@
+"""Interactive explorers for the lectures: each idea of the notes under a slider.
+
+One class per topic, each a thin UI over the library, in a module of its own
+(``_aperture``, ``_distortion``, ...; the shared plumbing in ``_base``):
+
+- :class:`ApertureExplorer`     §1.1: f-number, aperture, exposure, circle of confusion, depth of field
+- :class:`DistortionExplorer`   §1.2, §2.1: pincushion and barrel distortion, the smaller-sensor remedy
+- :class:`CameraExplorer`       §2, eq. (1)-(3): world and camera frames, the image of a target
+- :class:`RotationExplorer`     App. B: Rodrigues' construction and the half-open rotation ball
+- :class:`CalibrationExplorer`  §2.2, App. C: linear and refined calibration, residuals, uncertainty
+- :class:`SensorExplorer`       App. A: exposure time, ISO, aperture, noise and clipping
+- :class:`BayerExplorer`        App. A: Bayer mosaic, demosaicing and its artefacts
+
+How an explorer works
+---------------------
+An explorer builds its matplotlib figure **once** and keeps handles to its
+artists in ``explorer.artists``. Moving a control calls :meth:`Explorer.update`,
+which checks the new settings, recomputes (``explorer.values`` holds the
+numbers shown, e.g. ``values["dof_near"]``) and changes the artists in place
+(``set_data``, ``set_offsets``, ``set_text``, ...), never clearing an axes. So
+the logic runs without a browser::
+
+    ex = ApertureExplorer()
+    ex.update(f_number=8).values["dof_far"]
+
+and ``ex.widget`` is the ipywidgets layout for a notebook: the controls,
+wired with ``observe`` to :meth:`~Explorer.update`, above the figure and
+its numeric readouts.
+
+Backends
+--------
+Both notebook modes are supported, and the mode is picked when the explorer is
+made:
+
+- ``%matplotlib widget`` (ipympl): the figure is made with
+  ``matplotlib.pyplot.figure`` (inside ``pyplot.ioff()``, so it is not shown a
+  second time at the end of the cell) and ``fig.canvas``, an ipywidget, is
+  placed in the layout. An update redraws into the canvas and pushes the
+  picture (``canvas.blit``) from the same kernel call, without the round trip
+  through the browser that ``draw_idle`` costs.
+- any other backend (inline, Agg in tests): the figure is a plain
+  ``matplotlib.figure.Figure`` with an Agg canvas, not registered with pyplot,
+  and the layout holds an ``ipywidgets.Image`` whose value (a PNG, sent as a
+  binary buffer) is replaced after each update; the browser only swaps the
+  ``src`` of one ``<img>``. Setting the widget's state sends no display
+  message from the cell, so the saved notebook holds only the widget view
+  (and the PNG in the widget state).
+
+Either way the layout's text repr is the explorer's repr (short and
+deterministic, for ``nbval``), not the default repr of the widget tree, which
+would carry the PNG. ``explorer.fig`` shown on its own (the notebooks' static
+copy for readers without a kernel) is a complete, ordinary drawing.
+
+Live pictures
+-------------
+Measured in Chromium (``benchmarks/bench_browser.py``), the time from a key
+press to new pixels went mostly to drawing the whole figure, encoding it and
+rebuilding the page's output. So an update of a live explorer:
+
+- redraws only what moves: the figure without ``explorer.artists`` is drawn
+  once and kept as a background; an update restores it and draws the
+  artists, plus any fixed artist above and overlapping them, in the figure's
+  own order (:class:`_LiveFrame`). Limits, titles, 3-D view or figure size
+  changing (:meth:`Explorer._static_key`) redraw the background, so the
+  explorers keep them fixed while a slider moves (the Bayer zoom magnifies
+  its crop within a fixed frame); fixed texts sit below the moving lines
+  (zorder 1) and moving labels are glyph markers, made once;
+- leaves out the readouts: the figure texts among ``explorer.artists``
+  (the numbers that change on every update, which FreeType would lay out
+  and render glyph by glyph on each redraw) are shown as HTML beside the
+  picture, and the picture is cropped to what the figure draws besides them
+  (``explorer.crop``); the static figure keeps them;
+- encodes the PNG straight from the Agg buffer, with its own writer
+  (unfiltered rows, zlib level 1: a third of the time of Pillow's encoder
+  for about the same size), also for ipympl's pushed pictures;
+- is coalesced: control changes arriving while an update runs are merged,
+  and only the latest values are drawn next. Across the comm, ipywidgets
+  already keeps at most one change per control in flight and sends the
+  latest when it finishes, so after a drag the final value is drawn at most
+  one update after the release.
+
+Figures are 8 x 3.5 inches at 100 dpi, shown at their natural size (one
+figure pixel per CSS pixel), so that an update, drawing included, takes a few
+tens of milliseconds (``benchmarks/bench_widgets.py``).
+
+Conventions (shapes, units, frames) are those of ``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+from ._aperture import ApertureExplorer
+
+# Besides the public names: the figure size and the PNG writers, for the tests and benchmarks.
+from ._base import _DPI, FIGSIZE, Explorer, _encode_png, _png, ipympl_active  # noqa: F401
+from ._bayer import BayerExplorer
+from ._calibration import CalibrationExplorer
+from ._camera import CameraExplorer
+from ._distortion import DistortionExplorer
+from ._rotation import RotationExplorer
+from ._sensor import SensorExplorer
+
+__all__ = [
+    "Explorer",
+    "ApertureExplorer",
+    "DistortionExplorer",
+    "CameraExplorer",
+    "RotationExplorer",
+    "CalibrationExplorer",
+    "SensorExplorer",
+    "BayerExplorer",
+    "ipympl_active",
+]
+
+# The public classes give this package, their import path, as their home
+# (``camcourse.widgets.ApertureExplorer``), not the private module that
+# defines them; their doctests run from here.
+for _public in (Explorer, ApertureExplorer, DistortionExplorer, CameraExplorer, RotationExplorer,
+                CalibrationExplorer, SensorExplorer, BayerExplorer, ipympl_active):
+    _public.__module__ = __name__
+del _public
