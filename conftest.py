@@ -33,6 +33,10 @@ REPO = Path(__file__).resolve().parent
 # pytester: tests/test_skip_policy.py runs these hooks in throw-away sessions.
 pytest_plugins = ["pytester"]
 
+# The grading kernel's files run only inside the sandbox, beside the student-side stub
+# (tests/test_api.py compiles them); importing them here for doctests would fail.
+collect_ignore_glob = ["camcourse/grading/_kernel/*"]
+
 COMPONENTS = ("cv2", "browser", "data", "slow", "notebooks", "sandbox")
 # The subset `make test-fast` (and --fast) leaves out: long runs and anything outside the venv
 # but OpenCV and the sandbox, which are quick and present wherever the test lock is installed.
