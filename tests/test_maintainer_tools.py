@@ -111,6 +111,23 @@ def test_canonical_form_gives_missing_cell_ids_stable_values():
     assert len({c["id"] for c in a.cells}) == 2
 
 
+def test_canonical_form_joins_prints_split_by_timing():
+    # A loop of prints arrives as one stream message or several, depending on flush timing.
+    one, _ = _executed_notebook(6)
+    split, _ = _executed_notebook(6)
+    one.cells[1].outputs = [nbformat.v4.new_output("stream", name="stdout", text="ISO 100\nISO 400\n")]
+    split.cells[1].outputs = [nbformat.v4.new_output("stream", name="stdout", text="ISO 100\n"),
+                              nbformat.v4.new_output("stream", name="stdout", text="ISO 400\n"),
+                              nbformat.v4.new_output("stream", name="stderr", text="warning\n"),
+                              nbformat.v4.new_output("stream", name="stdout", text="done\n")]
+    a = notebooks_tool.canonical(one, "10-s").cells[1].outputs
+    b = notebooks_tool.canonical(split, "10-s").cells[1].outputs
+    assert b[0] == a[0]
+    # A different stream in between is kept apart, in order.
+    assert [(o["name"], o["text"]) for o in b] == [("stdout", "ISO 100\nISO 400\n"), ("stderr", "warning\n"),
+                                                   ("stdout", "done\n")]
+
+
 def test_notebook_size_budget(tmp_path):
     small, big = tmp_path / "small.ipynb", tmp_path / "big.ipynb"
     small.write_bytes(b"x" * 1000)

@@ -11,7 +11,8 @@ that a diff shows a change of behaviour and nothing else. This script:
   ``SOURCE_DATE_EPOCH=0``; the notebooks seed their own random generators;
 * keeps the notebook's kernel name (``python3``) and its cell ids;
 * writes it in canonical form: validated and normalized by nbformat, keys sorted,
-  one-space indent; no execution timestamps (nbclient's timing metadata is not
+  one-space indent; consecutive prints to the same stream joined into one output
+  (the kernel splits them by timing); no execution timestamps (nbclient's timing metadata is not
   recorded and old ``execution`` entries are dropped); the random ids of the
   explorers' widget models replaced by ids derived from the notebook's name and
   the models' order, everywhere they are referenced.
@@ -60,6 +61,24 @@ def _stable_id(stem: str, kind: str, index: int, length: int) -> str:
     return hashlib.sha1(f"camcourse:{stem}:{kind}:{index}".encode()).hexdigest()[:length]
 
 
+def _coalesce_streams(outputs):
+    """Join consecutive stdout (or stderr) outputs: how prints are split into messages depends on
+    the kernel's flush timing, not on the code."""
+    merged = []
+    for out in outputs:
+        prev = merged[-1] if merged else None
+        if (out.get("output_type") == "stream" and prev is not None and prev.get("output_type") == "stream"
+                and prev.get("name") == out.get("name")):
+            prev["text"] = _text(prev["text"]) + _text(out["text"])
+        else:
+            merged.append(out)
+    return merged
+
+
+def _text(text) -> str:
+    return "".join(text) if isinstance(text, list) else text
+
+
 def canonical(nb, stem: str):
     """``nb`` (an nbformat NotebookNode) in canonical form; a new object, ``nb`` is not changed."""
     import nbformat
@@ -70,6 +89,8 @@ def canonical(nb, stem: str):
             cell.metadata.pop(key, None)
         if not cell.get("id"):
             cell["id"] = _stable_id(stem, "cell", index, 8)
+        if cell.cell_type == "code":
+            cell.outputs = _coalesce_streams(cell.outputs)
     # Widget models get random uuids at every run: number them in the order the kernel made
     # them (the order of the stored state), then in the order outputs mention the rest.
     text = json.dumps(nb, sort_keys=False)
