@@ -188,10 +188,9 @@ def test_cli_exit_status_follows_the_limits(tmp_path):
 
 
 # ------------------------------------------------------------------- the package's own limits
-# Measured exceptions, each with its reason; remove an entry once its module is split.
-# (camcourse.widgets: 1285 lines on 2026-12-18, 16:18; its split into a widgets/ package is the
-# sliders engineer's part of issue 14 and had not landed when this test did.)
-ALLOWED_LONG_MODULES = {"camcourse.widgets"}
+# Measured exceptions, each with its reason; none left (camcourse.widgets, 1285 lines, was the last,
+# until its split into the widgets/ package landed).
+ALLOWED_LONG_MODULES: set[str] = set()
 ALLOWED_LONG_FUNCTIONS: set[str] = set()
 
 
