@@ -295,13 +295,6 @@ NUMPYDOC_WAIVED: dict[str, str] = {
     "camcourse.sensor.gamma_correct:SA03": "See Also description in lower case",
     # A parameter description starts with a lower-case word. Owner: calib.
     "camcourse.calibio.photos_from_upload:PR08": "parameter description in lower case",
-    # Public (in __all__) without a docstring since the split of batch.py and sandbox.py.
-    # Owner: grading.
-    "camcourse.grading.judge.expected_outputs:GL08": "no docstring",
-    "camcourse.grading.report.csv_text:GL08": "no docstring",
-    "camcourse.grading.report.feedback_path:GL08": "no docstring",
-    "camcourse.grading.sandbox_mode.legacy_drop_possible:GL08": "no docstring",
-    "camcourse.grading.submissions.guess_exercise:GL08": "no docstring",
 }
 
 

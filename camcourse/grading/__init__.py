@@ -5,6 +5,7 @@
 - ``registry`` and ``questions``: every graded question with its reference,
   input generator, comparator and forbidden modules (the ``questions`` modules
   register themselves when this package is imported).
+- ``compare``: how an answer is judged (output normalization and the comparators).
 - ``release``: instructor sources (``### BEGIN/END SOLUTION``) to student notebooks.
 - ``batch``: ``camcourse grade``, every submission in a fresh, limited kernel;
   hidden inputs from the grader, outputs compared outside the student's reach.

@@ -53,8 +53,11 @@ def _status_failure(question, status: str, clean) -> str:
 
 
 def _check_cases(question, cases, expected, run, clean) -> tuple:
-    """``(failures, passed, outputs)``: (label, why) per failed input, (index, degenerate) per passed one,
-    and the well-formed outputs by input index."""
+    """Each hidden input judged: ``(failures, passed, outputs)``.
+
+    ``(label, why)`` per failed input, ``(index, degenerate)`` per passed one,
+    and the well-formed outputs by input index.
+    """
     failures = []
     passed = []
     outputs = {}
@@ -130,6 +133,7 @@ def judge_question(question, cases, expected, run, static_reasons, clean) -> Que
 
 
 def expected_outputs(question, cases) -> list:
+    """The reference outputs of each case, or the exception the reference raised (never the student's loss)."""
     out = []
     for case in cases:
         try:

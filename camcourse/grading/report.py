@@ -21,6 +21,7 @@ from .registry import EXERCISES, QUESTIONS
 __all__ = ["csv_text", "feedback_markdown", "feedback_path", "ReportWriter"]
 
 def csv_text(records: list) -> str:
+    """The grades CSV of ``records``: one row per (student, exercise), one column per question, fields made inert."""
     order = list(QUESTIONS)
     present = {q["id"] for r in records for q in r.get("questions", [])}
     qcols = [q for q in order if q in present] + sorted(present - set(order))
@@ -78,6 +79,7 @@ def feedback_markdown(grade: SubmissionGrade) -> str:
 
 
 def feedback_path(feedback_dir: Path, rec: dict) -> Path:
+    """Where a record's feedback goes: ``<feedback_dir>/<exercise>/<student>.md``, names made safe."""
     return feedback_dir / safe_name(rec.get("exercise") or "unknown-exercise") / f"{safe_name(rec['student'])}.md"
 
 

@@ -115,6 +115,7 @@ def _world_usable(path: Path) -> bool:
 
 
 def legacy_drop_possible() -> bool:
+    """Whether an unprivileged user can run this Python and read what a kernel needs (unsafe mode's uid drop)."""
     import ipykernel
 
     needed = [Path(sys.executable), Path(np.__file__), Path(ipykernel.__file__), launcher_path(),

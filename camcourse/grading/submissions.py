@@ -129,6 +129,11 @@ def collect_submissions(paths) -> list:
 
 
 def guess_exercise(nb) -> str | None:
+    """The exercise a notebook answers (``None`` when nothing matches).
+
+    Its ``camcourse.exercise`` metadata, else the best match of its ``check``
+    calls (old question ids included) and ``def`` names.
+    """
     meta = (nb.get("metadata") or {}).get("camcourse") or {}
     if isinstance(meta, dict) and meta.get("exercise") in EXERCISES:
         return meta["exercise"]

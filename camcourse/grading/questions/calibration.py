@@ -17,23 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (
-    Case,
-    Question,
-    WrittenQuestion,
-    _rodrigues,
-    choice_question,
-    close_message,
-    compare_close,
-    compare_homogeneous,
-    library_reference,
-    register,
-    register_exercise,
-    register_written,
-)
+from ..compare import Case, _rodrigues, close_message, compare_close, compare_homogeneous
+from ..registry import Question, WrittenQuestion, choice_question, library_reference, register_exercise
 
 EXERCISE = "04-calibration"
-register_exercise(EXERCISE, "Calibration: the linear (DLT) start and the nonlinear refinement")
+SHEET = register_exercise(EXERCISE, "Calibration: the linear (DLT) start and the nonlinear refinement")
 
 
 # --- references (App. C) --------------------------------------------------------
@@ -150,7 +138,7 @@ def _compare_dlt_matrix(expected, got, case):
     return close_message(exp, g, 1e-10, 1e-9, "Q")
 
 
-register(Question(
+SHEET.add(Question(
     id="dlt_matrix", exercise=EXERCISE, points=2,
     signature="dlt_matrix(W, xi) -> Q, W (N, 3), xi (N, 2) pixels, Q (2N, 12)",
     reference=dlt_matrix_reference, generate=_dlt_matrix_cases, compare=_compare_dlt_matrix, lecture="05",
@@ -169,7 +157,7 @@ def _dlt_solve_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="dlt_solve", exercise=EXERCISE, points=1,
     signature="dlt_solve(Q) -> q, Q (2N, 12), q (12,) with |q| = 1 minimizing |Q q|",
     reference=dlt_solve_reference, generate=_dlt_solve_cases,
@@ -213,7 +201,7 @@ def _compare_unpack(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="unpack_dlt", exercise=EXERCISE, points=3,
     signature="unpack_dlt(q) -> (R, t, pi, s), q (12,), R (3, 3), t (3,), pi (2,), s (2,)",
     reference=unpack_reference, generate=_unpack_cases,
@@ -250,7 +238,7 @@ def _lm_cases(rng, hidden, *, jac):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="residual", exercise=EXERCISE, points=2,
     signature="residual(p, W, xi) -> e, p (12,), W (N, 3), xi (N, 2), e (2N,) = c(W_n; p) - xi_n",
     reference=residual_reference, generate=lambda rng, hidden: _lm_cases(rng, hidden, jac=False),
@@ -276,7 +264,7 @@ def _compare_jacobian(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="jacobian", exercise=EXERCISE, points=3,
     signature="jacobian(p, W, xi) -> J, J (2N, 12) = d residual / d p",
     reference=jacobian_reference, generate=lambda rng, hidden: _lm_cases(rng, hidden, jac=True),
@@ -311,7 +299,7 @@ def _compare_lm_step(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="lm_step", exercise=EXERCISE, points=2,
     signature="lm_step(J, e, lam) -> delta, J (M, 12), e (M,), delta (12,) with (A + lam diag(A)) delta = -J^T e",
     reference=lm_step_reference, generate=_lm_step_cases, compare=_compare_lm_step, lecture="06",
@@ -354,7 +342,7 @@ def _compare_canonical_rotvec(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="canonical_rotvec", exercise=EXERCISE, points=2,
     signature="canonical_rotvec(r) -> r in the half-open ball, r (3,)",
     reference=library_reference("rotation", "canonical_rotvec"), generate=_canonical_rotvec_cases,
@@ -362,11 +350,11 @@ register(Question(
     hint="an angle theta about u is the angle 2 pi - theta about -u; on |r| = pi pick the half sphere",
 ))
 
-register(choice_question("mc_dlt_dof", EXERCISE, 1, answer=2, n_choices=4, lecture="05",
+SHEET.add(choice_question("mc_dlt_dof", EXERCISE, 1, answer=2, n_choices=4, lecture="05",
                          hint="count: q has 12 entries up to scale, the skew-free camera 10 parameters"))
-register(choice_question("mc_lm_stop", EXERCISE, 1, answer=2, n_choices=4, lecture="06",
+SHEET.add(choice_question("mc_lm_stop", EXERCISE, 1, answer=2, n_choices=4, lecture="06",
                          hint="at a local minimum the gradient vanishes; is it zero where s1 = 0?"))
-register_written(WrittenQuestion(
+SHEET.add_written(WrittenQuestion(
     "w_local_min", EXERCISE, 2, lecture="06",
     prompt="How to tell a genuine local minimum from a stop at a constraint or on the step-size test",
 ))

@@ -13,21 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (
-    Case,
-    Question,
-    WrittenQuestion,
-    choice_question,
-    close_message,
-    register,
-    register_exercise,
-    register_written,
-    set_order,
-)
+from ..compare import Case, close_message
+from ..registry import Question, WrittenQuestion, choice_question, register_exercise
 from .targets import plane_homography
 
 EXERCISE = "07-calibration-lab"
-register_exercise(EXERCISE, "Calibration lab: intrinsics from several views of a plane")
+SHEET = register_exercise(EXERCISE, "Calibration lab: intrinsics from several views of a plane")
 
 
 def zhang_reference(Hs):
@@ -76,7 +67,7 @@ def _compare_zhang(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="zhang_intrinsics", exercise=EXERCISE, points=3,
     signature="zhang_intrinsics(Hs) -> (pi, s), Hs (V, 3, 3) homographies of V >= 2 views, pi (2,), s (2,)",
     reference=zhang_reference, generate=_zhang_cases, compare=_compare_zhang, lecture="09",
@@ -84,13 +75,13 @@ register(Question(
     hint="use the COLUMNS h1, h2 of each H: h1^T B h2 = 0 and h1^T B h1 = h2^T B h2",
 ))
 
-register(choice_question("mc_planar_one_view", EXERCISE, 1, answer=1, n_choices=4, lecture="09",
+SHEET.add(choice_question("mc_planar_one_view", EXERCISE, 1, answer=1, n_choices=4, lecture="09",
                          hint="look at the columns of Q that multiply w3 when every point has w3 = 0"))
-register(choice_question("mc_zhang_views", EXERCISE, 1, answer=2, n_choices=4, lecture="09",
+SHEET.add(choice_question("mc_zhang_views", EXERCISE, 1, answer=2, n_choices=4, lecture="09",
                          hint="count unknowns of a skew-free K and equations per view"))
-register_written(WrittenQuestion(
+SHEET.add_written(WrittenQuestion(
     "w_lab", EXERCISE, 3, lecture="09",
     prompt="Calibrate the lab's detected corners with calibrate_views and report s, pi with error bars",
 ))
 
-set_order(EXERCISE, ["mc_planar_one_view", "mc_zhang_views", "zhang_intrinsics"])
+SHEET.set_order(["mc_planar_one_view", "mc_zhang_views", "zhang_intrinsics"])

@@ -9,21 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (
-    Case,
-    Question,
-    WrittenQuestion,
-    choice_question,
-    close_message,
-    compare_close,
-    library_reference,
-    register,
-    register_exercise,
-    register_written,
-)
+from ..compare import Case, close_message, compare_close
+from ..registry import Question, WrittenQuestion, choice_question, library_reference, register_exercise
 
 EXERCISE = "01-optics"
-register_exercise(EXERCISE, "Optics: apertures, exposure and focus")
+SHEET = register_exercise(EXERCISE, "Optics: apertures, exposure and focus")
 
 _STOPS = (1.4, 2.0, 2.8, 4.0, 4.2, 5.6, 8.0, 11.0, 16.0, 22.0, 29.0)
 
@@ -37,7 +27,7 @@ def _f_number_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="f_number", exercise=EXERCISE, points=1,
     signature="f_number(focal_length, aperture_diameter) -> n",
     reference=library_reference("optics", "f_number"), generate=_f_number_cases,
@@ -56,7 +46,7 @@ def _exposure_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="exposure_ratio", exercise=EXERCISE, points=1,
     signature="exposure_ratio(n_from, n_to) -> ratio",
     reference=library_reference("optics", "exposure_ratio"), generate=_exposure_cases,
@@ -82,7 +72,7 @@ def _coc_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="circle_of_confusion", exercise=EXERCISE, points=2,
     signature="circle_of_confusion(focal_length, f_number, focus_distance, object_distance) -> c",
     reference=library_reference("optics", "circle_of_confusion"), generate=_coc_cases,
@@ -108,7 +98,7 @@ def _dof_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="depth_of_field", exercise=EXERCISE, points=2,
     signature="depth_of_field(focal_length, f_number, focus_distance, coc) -> (near, far)",
     reference=library_reference("optics", "depth_of_field"), generate=_dof_cases,
@@ -138,7 +128,7 @@ def _compare_hyperfocal(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="hyperfocal_distance", exercise=EXERCISE, points=1,
     signature="hyperfocal_distance(focal_length, f_number, coc) -> H",
     reference=library_reference("optics", "hyperfocal_distance"), generate=_hyperfocal_cases,
@@ -167,18 +157,18 @@ def _compare_airy(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="airy_diameter", exercise=EXERCISE, points=1,
     signature="airy_diameter(f_number, wavelength) -> diameter, wavelength and diameter in mm",
     reference=library_reference("optics", "airy_diameter"), generate=_airy_cases, compare=_compare_airy, lecture="01",
 ))
 
-register(choice_question(
+SHEET.add(choice_question(
     "mc_diffraction", EXERCISE, 1, answer=3, n_choices=5, lecture="01",
     hint="compare 2.44 lambda n with c at each f-number",
 ))
 
-register_written(WrittenQuestion(
+SHEET.add_written(WrittenQuestion(
     "w_pinhole", EXERCISE, 2, lecture="01",
     prompt="Why a pinhole camera cannot be made both sharp and bright, and what a lens changes",
 ))

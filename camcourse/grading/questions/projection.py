@@ -11,21 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (
-    Case,
-    Question,
-    _rodrigues,
-    choice_question,
-    close_message,
-    compare_close,
-    library_reference,
-    register,
-    register_exercise,
-    set_order,
-)
+from ..compare import Case, _rodrigues, close_message, compare_close
+from ..registry import Question, choice_question, library_reference, register_exercise
 
 EXERCISE = "03-projection"
-register_exercise(EXERCISE, "Projection and radial distortion")
+SHEET = register_exercise(EXERCISE, "Projection and radial distortion")
 
 
 def _project_reference(W, R, t, pi, s, k):
@@ -65,7 +55,7 @@ def _project_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="project", exercise=EXERCISE, points=3,
     signature="project(W, R, t, pi, s, k) -> xi, W (N, 3), xi (N, 2) pixels",
     reference=_project_reference, generate=_project_cases,
@@ -90,7 +80,7 @@ def _distort_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="distort", exercise=EXERCISE, points=2,
     signature="distort(x, k) -> y, x and y (N, 2) canonical, k = (k1, k2)",
     reference=library_reference("distortion", "distort"), generate=_distort_cases,
@@ -119,7 +109,7 @@ def _undistort_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="undistort_newton", exercise=EXERCISE, points=2,
     signature="undistort_newton(y, k) -> x, y and x (N, 2) canonical, k = (k1, k2)",
     reference=library_reference("distortion", "undistort"), generate=_undistort_cases,
@@ -160,7 +150,7 @@ def _compare_fold(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="fold_radius", exercise=EXERCISE, points=2,
     signature="fold_radius(k1, k2) -> r_max (inf if the distortion never folds)",
     reference=fold_reference,
@@ -168,13 +158,13 @@ register(Question(
     hint="the smallest positive root r of 1 + 3 k1 r^2 + 5 k2 r^4 = 0 (a quadratic in r^2), inf if none",
 ))
 
-register(choice_question("mc_even_powers", EXERCISE, 1, answer=2, n_choices=4, lecture="02",
+SHEET.add(choice_question("mc_even_powers", EXERCISE, 1, answer=2, n_choices=4, lecture="02",
                          hint="what must d do to x and -x, and what does r = |x| need?"))
 
-register(choice_question("mc_barrel", EXERCISE, 1, answer=3, n_choices=4, lecture="07",
+SHEET.add(choice_question("mc_barrel", EXERCISE, 1, answer=3, n_choices=4, lecture="07",
                          hint="look at where r (1 + k1 r^2) stops increasing"))
 
-register(choice_question("mc_f_and_S", EXERCISE, 1, answer=3, n_choices=4, lecture="03",
+SHEET.add(choice_question("mc_f_and_S", EXERCISE, 1, answer=3, n_choices=4, lecture="03",
                          hint="equation (2): only s = f / S enters the projection"))
 
 
@@ -204,7 +194,7 @@ def _compare_opencv(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="opencv_tvec", exercise=EXERCISE, points=1,
     signature="opencv_tvec(R, t) -> tvec (3,), R (3, 3), t (3,) the camera centre",
     reference=opencv_tvec_reference, generate=_opencv_cases, compare=_compare_opencv, lecture="03",
@@ -241,7 +231,7 @@ def _to_canonical_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="to_canonical", exercise=EXERCISE, points=2,
     signature="to_canonical(xi, pi, s, k) -> x, xi (N, 2) pixels (column u, row v), x (N, 2) canonical",
     reference=to_canonical_reference, generate=_to_canonical_cases,
@@ -249,4 +239,4 @@ register(Question(
     hint="first y = (xi - pi) / s (subtract, then divide), then undo the distortion of y",
 ))
 
-set_order(EXERCISE, ["project", "distort", "undistort_newton", "mc_f_and_S", "opencv_tvec", "mc_even_powers", "fold_radius", "mc_barrel", "to_canonical"])
+SHEET.set_order(["project", "distort", "undistort_newton", "mc_f_and_S", "opencv_tvec", "mc_even_powers", "fold_radius", "mc_barrel", "to_canonical"])

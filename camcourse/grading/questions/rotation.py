@@ -11,20 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (
-    ROTATION_FORBIDDEN,
-    Case,
-    Question,
-    _rodrigues,
-    compare_close,
-    compare_rotvec,
-    library_reference,
-    register,
-    register_exercise,
-)
+from ..compare import Case, _rodrigues, compare_close, compare_rotvec
+from ..registry import ROTATION_FORBIDDEN, Question, library_reference, register_exercise
 
 EXERCISE = "02-rotations"
-register_exercise(EXERCISE, "Rotations: skew matrices and Rodrigues' formula")
+SHEET = register_exercise(EXERCISE, "Rotations: skew matrices and Rodrigues' formula")
 
 
 def _unit(v):
@@ -47,7 +38,7 @@ def _skew_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="skew", exercise=EXERCISE, points=1,
     signature="skew(v) -> (3, 3) array with skew(v) @ w == cross(v, w)",
     reference=library_reference("rotation", "skew"), generate=_skew_cases,
@@ -72,7 +63,7 @@ def _rodrigues_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="rodrigues", exercise=EXERCISE, points=2,
     signature="rodrigues(r) -> R, r (3,) rotation vector in radians, R (3, 3)",
     reference=library_reference("rotation", "rotvec_to_matrix"), generate=_rodrigues_cases,
@@ -99,7 +90,7 @@ def _inverse_cases(rng, hidden):
     return [Case((_rodrigues(r),), label) for r, label in rotvecs]
 
 
-register(Question(
+SHEET.add(Question(
     id="rotvec_from_matrix", exercise=EXERCISE, points=3,
     signature="rotvec_from_matrix(R) -> r, R (3, 3) rotation matrix, r (3,) with |r| <= pi",
     reference=library_reference("rotation", "matrix_to_rotvec"), generate=_inverse_cases,

@@ -34,22 +34,11 @@ import threading
 
 import numpy as np
 
-from ..registry import (
-    Case,
-    Question,
-    WrittenQuestion,
-    choice_question,
-    close_message,
-    compare_close,
-    library_reference,
-    register,
-    register_exercise,
-    register_written,
-    set_order,
-)
+from ..compare import Case, close_message, compare_close
+from ..registry import Question, WrittenQuestion, choice_question, library_reference, register_exercise
 
 EXERCISE = "05-sensor-colour"
-register_exercise(EXERCISE, "Sensor and colour: gamma, noise, demosaicing")
+SHEET = register_exercise(EXERCISE, "Sensor and colour: gamma, noise, demosaicing")
 
 
 def gamma_reference(v, gamma, v_max):
@@ -84,7 +73,7 @@ def _compare_gamma(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="gamma_correct", exercise=EXERCISE, points=1,
     signature="gamma_correct(v, gamma, v_max) -> v_out, same shape as v",
     reference=gamma_reference, generate=_gamma_cases,
@@ -250,7 +239,7 @@ def _noise_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="simulate_pixel", exercise=EXERCISE, points=2,
     signature=("simulate_pixel(flux, exposure_time, dark_current, read_noise, gain, full_well, n, seed) "
                "-> (n,) pixel values"),
@@ -298,7 +287,7 @@ def _compare_ptc(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="ptc_gain", exercise=EXERCISE, points=2,
     signature="ptc_gain(mean, variance) -> (gain, read_noise), mean and variance (M,) in DN, DN^2",
     reference=ptc_reference, generate=_ptc_cases, compare=_compare_ptc, lecture="10",
@@ -337,14 +326,14 @@ def _compare_exposure(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="exposure_for_snr", exercise=EXERCISE, points=2,
     signature="exposure_for_snr(snr, flux, dark_current, read_noise) -> t in seconds",
     reference=exposure_reference, generate=_exposure_cases, compare=_compare_exposure, lecture="10",
     hint="square both sides: a quadratic in t; take its positive root",
 ))
 
-register(choice_question("mc_iso", EXERCISE, 1, answer=2, n_choices=4, lecture="10",
+SHEET.add(choice_question("mc_iso", EXERCISE, 1, answer=2, n_choices=4, lecture="10",
                          hint="the gain multiplies signal and noise alike; only more electrons raise the SNR"))
 
 
@@ -388,7 +377,7 @@ def _demosaic_cases(rng, hidden):
     return cases
 
 
-register(Question(
+SHEET.add(Question(
     id="demosaic_bilinear", exercise=EXERCISE, points=3,
     signature="demosaic_bilinear(raw, pattern) -> rgb, raw (H, W), rgb (H, W, 3)",
     reference=library_reference("color", "demosaic_bilinear"), generate=_demosaic_cases, compare=_compare_demosaic,
@@ -425,21 +414,21 @@ def _compare_mosaic(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="bayer_mosaic", exercise=EXERCISE, points=1,
     signature="bayer_mosaic(rgb, pattern) -> raw, rgb (H, W, 3), raw (H, W)",
     reference=library_reference("color", "bayer_mosaic"), generate=_mosaic_cases, compare=_compare_mosaic, lecture="11",
 ))
 
-register(choice_question("mc_demosaic_gamma", EXERCISE, 1, answer=1, n_choices=4, lecture="11",
+SHEET.add(choice_question("mc_demosaic_gamma", EXERCISE, 1, answer=1, n_choices=4, lecture="11",
                          hint="interpolation averages light; a gamma-encoded value is not proportional to light"))
-register_written(WrittenQuestion(
+SHEET.add_written(WrittenQuestion(
     "w_demosaic", EXERCISE, 2, lecture="11",
     prompt="The artefacts of bilinear demosaicing at edges, and what a 3-sensor camera avoids",
 ))
-register_written(WrittenQuestion(
+SHEET.add_written(WrittenQuestion(
     "w_saturation", EXERCISE, 2, lecture="10",
     prompt="Why a saturated pixel has no noise left, and what clipping before the read noise would predict",
 ))
 
-set_order(EXERCISE, ["gamma_correct", "simulate_pixel", "ptc_gain", "exposure_for_snr", "mc_iso", "bayer_mosaic", "demosaic_bilinear", "mc_demosaic_gamma"])
+SHEET.set_order(["gamma_correct", "simulate_pixel", "ptc_gain", "exposure_for_snr", "mc_iso", "bayer_mosaic", "demosaic_bilinear", "mc_demosaic_gamma"])

@@ -16,21 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..registry import (
-    Case,
-    Question,
-    WrittenQuestion,
-    _rodrigues,
-    choice_question,
-    close_message,
-    compare_homogeneous,
-    register,
-    register_exercise,
-    register_written,
-)
+from ..compare import Case, _rodrigues, close_message, compare_homogeneous
+from ..registry import Question, WrittenQuestion, choice_question, register_exercise
 
 EXERCISE = "06-targets-features"
-register_exercise(EXERCISE, "Targets and features: homographies, circle centres, corners")
+SHEET = register_exercise(EXERCISE, "Targets and features: homographies, circle centres, corners")
 
 
 # --- references -------------------------------------------------------------------------
@@ -131,7 +121,7 @@ def _compare_homography(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="homography", exercise=EXERCISE, points=3,
     signature="homography(ab, xi) -> H, ab (N, 2) plane coordinates, xi (N, 2) pixels, H (3, 3)",
     reference=homography_reference, generate=_homography_cases, compare=_compare_homography, lecture="08",
@@ -162,7 +152,7 @@ def _compare_bias(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="circle_centre_bias", exercise=EXERCISE, points=2,
     signature="circle_centre_bias(H, radius) -> (2,) pixels, H (3, 3) plane -> image",
     reference=circle_bias_reference, generate=_bias_cases, compare=_compare_bias, lecture="08",
@@ -194,16 +184,16 @@ def _compare_saddle(expected, got, case):
     return msg
 
 
-register(Question(
+SHEET.add(Question(
     id="saddle_point", exercise=EXERCISE, points=2,
     signature="saddle_point(patch) -> (x, y), patch (2h+1, 2h+1), x column and y row offset from its centre",
     reference=saddle_reference, generate=_saddle_cases, compare=_compare_saddle, lecture="08",
     hint="fit a x^2 + b x y + c y^2 + d x + e y + g by least squares, then solve grad = 0",
 ))
 
-register(choice_question("mc_circle_bias", EXERCISE, 1, answer=2, n_choices=4, lecture="08",
+SHEET.add(choice_question("mc_circle_bias", EXERCISE, 1, answer=2, n_choices=4, lecture="08",
                          hint="what is the image of a circle on a plane parallel to the image plane?"))
-register_written(WrittenQuestion(
+SHEET.add_written(WrittenQuestion(
     "w_circle_vs_corner", EXERCISE, 2, lecture="08",
     prompt="When the circle-centre bias matters compared with the corner localization error",
 ))
