@@ -626,22 +626,25 @@ def test_max_filter_is_scipys_maximum_filter():
 def test_window_samples_are_the_cubic_spline_of_map_coordinates(stride):
     from scipy import ndimage
 
-    from camcourse.features.refinement import _spline2d, _window_samples
+    from camcourse.features.refinement import _gradient_coefT, _window_samples
 
     rng = np.random.default_rng(stride)
-    stack = ndimage.gaussian_filter(rng.random((4, 40, 40, 2)), (0, 1.5, 1.5, 0))
-    coef = _spline2d(stack)
+    stack = ndimage.gaussian_filter(rng.random((4, 40, 40)), (0, 1.5, 1.5))
+    coefT = _gradient_coefT(stack)
     q = rng.uniform(17, 22, (3, 2))
     idx = np.array([2, 0, 3])
     hmax = 7
-    got = _window_samples(coef.transpose(0, 2, 1, 3).copy(), idx, q, hmax, stride)
+    got = _window_samples(coefT, idx, q, hmax, stride)
     off = stride * np.arange(-(hmax // stride), hmax // stride + 1)
     oc, orow = np.meshgrid(off, off)
     for n, k in enumerate(idx):
         p = q[n] + np.stack([oc.ravel(), orow.ravel()], -1)
-        for c in range(2):
-            want = ndimage.map_coordinates(coef[k, :, :, c], [p[:, 1], p[:, 0]], order=3, prefilter=False)
-            np.testing.assert_allclose(got[n, :, c], want, atol=1e-12)
+        g_row, g_col = np.gradient(stack[k])
+        for c, g in enumerate((g_col, g_row)):
+            # scipy's own spline (prefilter and evaluation) of the gradient component.
+            # (It pads the patch before its prefilter: the boundary's effect decays to ~1e-10 here.)
+            want = ndimage.map_coordinates(g, [p[:, 1], p[:, 0]], order=3, mode="nearest", prefilter=True)
+            np.testing.assert_allclose(got[n, :, c], want, atol=1e-9)
 
 
 def test_block_mean_and_wide_blur_against_reshape_and_gaussian():

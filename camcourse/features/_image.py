@@ -13,14 +13,17 @@ __all__: list[str] = []
 def _as_image(image) -> np.ndarray:
     """A 2-D grey image as float; integer images are scaled by their dtype's maximum to [0, 1]."""
     raw = np.asarray(image) if not isinstance(image, np.ndarray) else image
-    img = as_float_array(raw, "image")
+    integer = np.issubdtype(raw.dtype, np.integer)
+    # An integer picture cannot hold NaN or inf: the finiteness pass over a float64 copy
+    # of every pixel is skipped, and the scaling is done in place on that fresh copy.
+    img = as_float_array(raw, "image", finite=not integer)
     if img.ndim != 2:
         hint = " (convert colour images with skimage.color.rgb2gray)" if img.ndim == 3 else ""
         raise ValueError(f"image must be a 2-D grey image (H, W){hint}, got shape {img.shape}")
     if min(img.shape) < 8:
         raise ValueError(f"image must be at least 8 x 8 pixels, got shape {img.shape}")
-    if np.issubdtype(raw.dtype, np.integer):
-        img = img / float(np.iinfo(raw.dtype).max)
+    if integer:
+        img /= float(np.iinfo(raw.dtype).max)
     return img
 
 

@@ -263,8 +263,7 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     # point); bilinear sampling costs about 0.01 px. Each patch is its own 2-D spline.
     # (The central differences' extra smoothing matters: the spline's own derivative moved
     # a border corner of right05.jpg by 2 px.)
-    g_row, g_col = np.gradient(stack, axis=(1, 2))
-    coefT = _spline2d(np.stack([g_col, g_row], axis=-1)).transpose(0, 2, 1, 3).copy()
+    coefT = _gradient_coefT(stack)
     stride = -(-hmax // WINDOW_SAMPLES)
     off = stride * np.arange(-(hmax // stride), hmax // stride + 1, dtype=float)
     oc, orow = np.meshgrid(off, off)
@@ -294,10 +293,21 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     return q + base, runaway
 
 
-def _spline2d(stack):
-    """Cubic-spline coefficients of each patch of ``stack (N, S, S, ...)`` along its two image axes."""
-    out = ndimage.spline_filter1d(stack, 3, axis=1, mode="nearest")
-    return ndimage.spline_filter1d(out, 3, axis=2, mode="nearest")
+def _gradient_coefT(stack):
+    """Cubic-spline coefficients of the gradient ``(d/dcol, d/drow)`` of each patch of ``stack (N, S, S)``.
+
+    Returned transposed, ``(N, S cols, S rows, 2)``, the layout :func:`_window_samples`
+    reads. Each component is filtered as its own contiguous stack and written straight
+    into that layout: the same numbers as filtering an interleaved ``(N, S, S, 2)`` stack,
+    without its strided lines and a transposed copy (about 1.5 times faster).
+    """
+    g_row, g_col = np.gradient(stack, axis=(1, 2))
+    N, S = stack.shape[:2]
+    out = np.empty((N, stack.shape[2], S, 2))
+    for k, g in enumerate((g_col, g_row)):
+        c = ndimage.spline_filter1d(g, 3, axis=1, mode="nearest")
+        out[..., k] = ndimage.spline_filter1d(c, 3, axis=2, mode="nearest").transpose(0, 2, 1)
+    return out
 
 
 def _solve_orthogonality(w, gc, gr, p, q):
