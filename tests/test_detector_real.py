@@ -183,17 +183,21 @@ def test_stressed_photographs(data_dir, name, kind):
     assert not missed, "\n".join(missed)
 
 
-@pytest.mark.parametrize("photo_name, kind, finder", [("Image18.tif", "jpeg10", "classic")])
+@pytest.mark.parametrize("photo_name, kind, finder", [("Image18.tif", "jpeg10", "classic"),
+                                                      ("Image7.tif", "blur3", "sb")])
 def test_stressed_bouguet_photographs_opencv_finds(data_dir, photo_name, kind, finder):
     # Outside the halves the stress test samples: Image18 at JPEG quality 10 loses a cluster
     # of 13 candidates to the blocks; its holes are filled from the best-surrounded inward.
+    # Image7 under blur 3: the outermost corner of its last row ends 0.16 of the spacing from
+    # its 5 x 5 block's prediction, 0.10 from the 7 x 7 block's (the outer ring's second opinion).
     inner = SETS["bouguet"][2]
     path = next(p for p in files("bouguet") if p.name == photo_name)
     classic, sb = opencv(path, inner, kind)
     assert (classic if finder == "classic" else sb) is not None     # the premise: OpenCV finds it
     xi = ours(path, inner, kind)
     assert not isinstance(xi, str), xi
-    check_no_wrong_corner(xi, opencv(path, inner), inner, max(photo(path, kind).shape), 2.0)
+    check_no_wrong_corner(xi, opencv(path, inner), inner, max(photo(path, kind).shape),
+                          {"jpeg10": 2.0, "blur3": 3.0}[kind])
 
 
 @pytest.mark.parametrize("name", ["bouguet", "stereo"])

@@ -667,3 +667,25 @@ def test_block_mean_and_wide_blur_against_reshape_and_gaussian():
     got = _wide_blur(smooth, s)
     inner = np.s_[40:-40, 40:-40]
     assert np.abs(got - ref)[inner].max() < 0.05 * np.abs(ref[inner]).max()
+
+
+def test_second_opinion_still_refuses_a_wrong_corner_on_the_outer_ring():
+    # A 12 x 13 lattice seen in perspective; the wider block's second opinion may only
+    # forgive the small blur-induced misfits of the outer ring, never a wrong corner.
+    from camcourse.features import lattice
+    from camcourse.features.detector import _second_opinion
+
+    H = np.array([[30.0, 4.0, 100.0], [-3.0, 28.0, 80.0], [0.002, 0.004, 1.0]])
+    j, i = np.meshgrid(np.arange(12.0), np.arange(13.0))
+    Y = np.stack([j, i, np.ones_like(i)], -1) @ H.T
+    X0 = Y[..., :2] / Y[..., 2:]
+    valid = np.ones((13, 12), bool)
+    assert len(lattice._inconsistent(X0, valid)[0]) == 0
+    sp = np.linalg.norm(X0[12, 1] - X0[12, 0])
+    for where, by in [((12, 0), 0.2), ((12, 0), 0.35), ((0, 5), 0.25), ((6, 6), 0.2), ((6, 6), 0.5)]:
+        X = X0.copy()
+        X[where] += by * sp * np.array([0.6, 0.8])
+        bad, _ = lattice._inconsistent(X, valid)
+        assert where in {tuple(b) for b in bad}
+        # (Its neighbours, which predicted from it, may be refused as well: the board is.)
+        assert where in {tuple(b) for b in _second_opinion(X, bad)}, (where, by)

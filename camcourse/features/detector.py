@@ -54,6 +54,14 @@ LEVEL_WINDOW = (3, 12)
 #: Smallest distance (pixels) of a corner from the picture's border for the final
 #: refinement: its window must have room for a half-width of at least 2.
 BORDER_ROOM = 2
+#: After the final refinement, a corner on the board's outer ring that fails the 5 x 5
+#: neighbour check gets a second opinion from the 7 x 7 block around it (this radius), at
+#: the same tolerance: a heavy blur pulls a whole edge row of corners by a pixel or two
+#: towards the board's border, and the 5 x 5 block's one-sided extrapolation to the
+#: outermost corner magnifies that (Bouguet's Image7 at blur 3: 0.16 of the spacing with
+#: 5 x 5, 0.10 with 7 x 7). Interior corners keep the strict check, the lattice stage keeps
+#: it everywhere, and the displacement cap bounds how far the refinement moved any corner.
+SECOND_RADIUS = 3
 #: Refinement methods (step 4).
 REFINE_METHODS = ("saddle", "lines")
 
@@ -379,9 +387,28 @@ def _refine_board(img, smooth, f, xi_level, rows, cols, window, refine, refine_s
         if runaway.any():
             raise _Miss(f"{int(runaway.sum())} corners ran away in the final refinement")
     if len(bad):
+        bad = _second_opinion(out.reshape(rows, cols, 2), bad)
+    if len(bad):
         raise _Miss(f"after refinement {len(bad)} corners disagree with their neighbours "
                     f"(by up to {np.nanmax(res):.2f} of the spacing)")
     return out
+
+
+def _second_opinion(X, bad):
+    """The corners of ``bad`` (lattice indices ``(M, 2)`` into the complete grid ``X (a, b, 2)``) that
+    still disagree: the interior ones, and those of the outer ring that the ``SECOND_RADIUS``
+    block's prediction refuses too (``lattice.CHECK_TOLERANCE``)."""
+    a, b = X.shape[:2]
+    outer = (bad[:, 0] == 0) | (bad[:, 0] == a - 1) | (bad[:, 1] == 0) | (bad[:, 1] == b - 1)
+    if not outer.any():
+        return bad
+    edge = bad[outer]
+    pred, spacing, _ = lattice._neighbour_predictions(X, np.ones((a, b), bool), edge, SECOND_RADIUS)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        res = np.linalg.norm(pred - X[edge[:, 0], edge[:, 1]], axis=1) / spacing
+    still = np.ones(len(bad), bool)
+    still[np.flatnonzero(outer)[res <= lattice.CHECK_TOLERANCE]] = False
+    return bad[still]
 
 
 def _refine_capped(img, xi, rows, cols, window, presmooth, bounds, unit, where, room=None):
