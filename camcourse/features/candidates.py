@@ -147,14 +147,16 @@ def _normalise(level, sigma=SMOOTH_SIGMA):
     Returns a float32 array of the level's shape.
     """
     s = max(NORMALISE_MIN_SIGMA, NORMALISE_FRACTION * max(level.shape))
-    level = level.astype(np.float32)      # single precision is plenty here and halves the traffic
-    mean = _wide_blur(level, s)
-    dev = level - mean
-    spread = np.sqrt(np.maximum(_wide_blur(dev * dev, s), 0))
-    spread = np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], SPREAD_PERCENTILE) + 1e-12)
+    # Single precision is plenty here and halves the traffic; the copy is worked on in
+    # place (fresh full-size temporaries cost page faults as well as passes).
+    dev = level.astype(np.float32)
+    dev -= _wide_blur(dev, s)
+    spread = _wide_blur(dev * dev, s)
+    np.sqrt(np.maximum(spread, 0, out=spread), out=spread)
+    np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], SPREAD_PERCENTILE) + 1e-12, out=spread)
     # Kept in single precision: the saddle response and the ring tests need no more, and
     # every full-size pass over the level costs half as much.
-    return ndimage.gaussian_filter(dev / spread, sigma, mode="nearest", truncate=3.0)
+    return ndimage.gaussian_filter(np.divide(dev, spread, out=dev), sigma, mode="nearest", truncate=3.0)
 
 
 def _wide_blur(img, s):
@@ -186,7 +188,11 @@ def _upsample_linear(a, n, b, axis):
     shape[axis] = n
     fx = fx.reshape(shape)
     lo, hi = np.take(a, x0, axis=axis), np.take(a, x1, axis=axis)
-    return lo + fx * (hi - lo)
+    # lo + fx (hi - lo), in place: two full-size arrays instead of four.
+    np.subtract(hi, lo, out=hi)
+    hi *= fx
+    hi += lo
+    return hi
 
 
 def _saddles(smooth):
