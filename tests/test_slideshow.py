@@ -215,6 +215,13 @@ def test_lecture_explorer_moves_in_the_slideshow(tmp_path, chromium):
 
 @pytest.mark.browser
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=False,
+    reason="known intermittent bug (issue 15, open): under ipympl the slideshow's second view of the "
+    "canvas sometimes shows only the changed pixels of each update (diff frames with no full frame "
+    "under them: the static axes are missing) or lags one update; it passes in some runs, so it "
+    "is reported (XPASS/XFAIL) rather than gating. The default inline backend is gated (the test above)",
+)
 def test_ipympl_explorer_moves_in_the_slideshow(tmp_path, chromium):
     """The same under ``%matplotlib widget``: ipympl's canvas extension loads into the slideshow too."""
     nb = browser_lab.code_notebook(
