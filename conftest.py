@@ -132,12 +132,14 @@ def _skip_reason(report) -> str:
 
 
 def components_of_skip(markers, reason: str) -> set[str]:
-    """The components a skipped test needed: its markers, plus any its skip reason names."""
-    found = set(markers) & set(COMPONENTS)
-    for pattern, component in REASON_COMPONENTS:
-        if pattern.search(reason):
-            found.add(component)
-    return found
+    """The components whose absence made a test skip.
+
+    When the skip reason names a component, that is the one missing: a test marked both
+    ``cv2`` and ``data`` that skipped because the photographs are absent did not lack
+    OpenCV. A reason that names none (an unexpected skip) blames every marker the test has.
+    """
+    named = {component for pattern, component in REASON_COMPONENTS if pattern.search(reason)}
+    return named or (set(markers) & set(COMPONENTS))
 
 
 def _fail_skip(report, required: set[str], reason: str) -> None:

@@ -170,3 +170,30 @@ def test_never_collected():
     relaxed = session("test_module_skip.py", require="cv2")
     relaxed.stdout.fnmatch_lines(["*whole file skipped at collection*playwright_not_installed_here*"])
     assert relaxed.ret == 5  # nothing ran, nothing failed
+
+
+def test_a_skip_for_absent_photographs_is_not_blamed_on_opencv(session, pytester):
+    # A cross-check against OpenCV on the real photographs carries both markers; where the
+    # photographs are absent (CI has no ../shared) it skipped for the data, not for OpenCV.
+    pytester.makepyfile(
+        test_both="""
+import pytest
+
+@pytest.mark.cv2
+@pytest.mark.data
+def test_against_opencv_on_photos():
+    pytest.skip("real calibration data not found at /nowhere/shared/data (set CAMCOURSE_DATA)")
+
+@pytest.mark.cv2
+@pytest.mark.data
+def test_against_opencv_without_opencv():
+    pytest.skip("could not import 'cv2': No module named 'cv2'")
+"""
+    )
+    result = session("test_both.py", require="cv2 browser notebooks sandbox")
+    result.assert_outcomes(skipped=1, failed=1)
+    result.stdout.fnmatch_lines(["*required component(s) cv2 skipped*could not import 'cv2'*"])
+    result.stdout.no_fnmatch_line("*required component(s) cv2 skipped*calibration data not found*")
+    strict = session("test_both.py", require="data")
+    strict.assert_outcomes(skipped=1, failed=1)
+    strict.stdout.fnmatch_lines(["*required component(s) data skipped*calibration data not found*"])
