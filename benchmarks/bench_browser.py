@@ -128,11 +128,17 @@ def measure_backend(playwright, backend: str, pythonpath=None, presses=PRESSES, 
                     handle.focus()
                     lat = [browser_lab.press(page, cell, KEYS[k % len(KEYS)]) for k in range(presses)]
                     drag_res = [browser_lab.drag(page, cell, 40 if k % 2 == 0 else -40) for k in range(drags)]
-                    results[cls] = {"press": [x for x in lat if x is not None],
-                                    "missed": sum(x is None for x in lat), "drag": drag_res}
+                    results[cls] = {
+                        "press": [x for x in lat if x is not None],
+                        "missed": sum(x is None for x in lat),
+                        "drag": drag_res,
+                    }
                     done = [x for x in lat if x is not None]
-                    print(f"  {backend} {cls}: press median {statistics.median(done) if done else float('nan'):.0f} ms, "
-                          f"drag last {[round(d['last_ms'] or -1) for d in drag_res]} ms", flush=True)
+                    print(
+                        f"  {backend} {cls}: press median {statistics.median(done) if done else float('nan'):.0f} ms, "
+                        f"drag last {[round(d['last_ms'] or -1) for d in drag_res]} ms",
+                        flush=True,
+                    )
             finally:
                 browser.close()
     return results
@@ -144,18 +150,28 @@ def kernel_side(pythonpath=None) -> dict:
         env["PYTHONPATH"] = pythonpath + os.pathsep + env.get("PYTHONPATH", "")
     # Run from a neutral directory: ``python -c`` puts the working directory first on sys.path.
     with tempfile.TemporaryDirectory() as cwd:
-        run = subprocess.run([sys.executable, "-c", KERNEL_SIDE, str(HERE)], env=env, capture_output=True,
-                             text=True, timeout=600, cwd=cwd)
+        run = subprocess.run(
+            [sys.executable, "-c", KERNEL_SIDE, str(HERE)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+            cwd=cwd,
+        )
     if run.returncode != 0:
         raise RuntimeError(f"kernel-side timing exited with {run.returncode}:\n{run.stderr[-3000:]}")
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def report(kernel: dict, browser: dict, label: str = ""):
-    print(f"{label}key press = keydown to the new picture painted; drag = 20 moves at 60 Hz, last event "
-          "to last picture; ms")
-    print(f"{'explorer':20s} {'nb':>3s} {'kernel':>7s} {'+draw':>6s} | {'backend':8s} {'press med':>9s} "
-          f"{'p95':>6s} {'n':>3s} | {'drag last':>9s} {'pics/events':>11s}")
+    print(
+        f"{label}key press = keydown to the new picture painted; drag = 20 moves at 60 Hz, last event "
+        "to last picture; ms"
+    )
+    print(
+        f"{'explorer':20s} {'nb':>3s} {'kernel':>7s} {'+draw':>6s} | {'backend':8s} {'press med':>9s} "
+        f"{'p95':>6s} {'n':>3s} | {'drag last':>9s} {'pics/events':>11s}"
+    )
     for cls, _, nb in EXPLORERS:
         k = kernel.get(cls, {})
         for backend, res in browser.items():
@@ -165,18 +181,21 @@ def report(kernel: dict, browser: dict, label: str = ""):
             p = r["press"]
             last = [d["last_ms"] for d in r["drag"] if d["last_ms"] is not None]
             pics = "/".join(f"{d['pictures']}:{d['events']}" for d in r["drag"])
-            print(f"{cls:20s} {nb:>3s} {k.get('notebook_ms', float('nan')):7.1f} "
-                  f"{k.get('draw_ms', float('nan')):6.1f} | {backend:8s} {statistics.median(p) if p else float('nan'):9.1f} "
-                  f"{_pct(p, 0.95):6.1f} {len(p):3d} | {statistics.median(last) if last else float('nan'):9.1f} "
-                  f"{pics:>11s}" + (f"  ({r['missed']} presses without a picture)" if r["missed"] else ""))
+            print(
+                f"{cls:20s} {nb:>3s} {k.get('notebook_ms', float('nan')):7.1f} "
+                f"{k.get('draw_ms', float('nan')):6.1f} | {backend:8s} {statistics.median(p) if p else float('nan'):9.1f} "
+                f"{_pct(p, 0.95):6.1f} {len(p):3d} | {statistics.median(last) if last else float('nan'):9.1f} "
+                f"{pics:>11s}" + (f"  ({r['missed']} presses without a picture)" if r["missed"] else "")
+            )
     load = os.getloadavg()
-    print(f"(load average 1/5/15 min: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; "
-          "kernel = one update as the notebook runs it, +draw = bench_widgets' update + canvas.draw())")
+    print(
+        f"(load average 1/5/15 min: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; "
+        "kernel = one update as the notebook runs it, +draw = bench_widgets' update + canvas.draw())"
+    )
 
 
 def _terminated(*_):
-    print("bench_browser: terminated (SIGTERM); stopping the server, kernels and browser", file=sys.stderr,
-          flush=True)
+    print("bench_browser: terminated (SIGTERM); stopping the server, kernels and browser", file=sys.stderr, flush=True)
     sys.exit(143)
 
 
@@ -199,15 +218,17 @@ def main(argv=None):
         print("chromium is not installed (apt-get install chromium): browser benchmark skipped")
         return None
     kernel = kernel_side(args.pythonpath)
-    print(f"  kernel side ({kernel.pop('_module')}): "
-          f"{json.dumps({k: round(v['notebook_ms'], 1) for k, v in kernel.items()})}", flush=True)
+    print(
+        f"  kernel side ({kernel.pop('_module')}): "
+        f"{json.dumps({k: round(v['notebook_ms'], 1) for k, v in kernel.items()})}",
+        flush=True,
+    )
     browser = {}
     with sync_playwright() as p:
         for backend in args.backends.split(","):
             browser[backend] = measure_backend(p, backend, args.pythonpath, args.presses, args.drags)
             if args.json:
-                Path(args.json).write_text(json.dumps({"kernel": kernel, "browser": browser,
-                                                       "load": os.getloadavg()}))
+                Path(args.json).write_text(json.dumps({"kernel": kernel, "browser": browser, "load": os.getloadavg()}))
     report(kernel, browser)
     return kernel, browser
 

@@ -42,7 +42,7 @@ from camcourse.rotation import matrix_to_rotvec, rotvec_to_matrix
 
 
 def _three_plane_case(rng):
-    g = (np.arange(12) + 0.5)
+    g = np.arange(12) + 0.5
     a, b = (m.ravel() for m in np.meshgrid(g, g))
     z = np.zeros_like(a)
     W = np.concatenate([np.c_[a, b, z], np.c_[z, a, b], np.c_[a, z, b]])
@@ -66,8 +66,7 @@ def _checkerboard_views(rng, n_views=20):
         rv[2] = rng.normal(0, 0.2)
         R = rotvec_to_matrix(rv)
         T = np.array([rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(18, 28)])
-        cam = Camera(rotvec=matrix_to_rotvec(R), t=centre - R.T @ T, pi=[322, 238], s=[810, 805],
-                     k=[-0.25, 0.08])
+        cam = Camera(rotvec=matrix_to_rotvec(R), t=centre - R.T @ T, pi=[322, 238], s=[810, 805], k=[-0.25, 0.08])
         if not cam.in_front(W).all():
             continue
         xi = cam.project(W)
@@ -80,7 +79,7 @@ def _checkerboard_views(rng, n_views=20):
 def _median_times(fa, fb, repeats):
     """Median wall times of fa and fb, calls interleaved so that changing
     load from other processes hits both alike."""
-    out_a, out_b = fa(), fb()              # warm-up (imports, caches)
+    out_a, out_b = fa(), fb()  # warm-up (imports, caches)
     ta, tb = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -111,11 +110,11 @@ def _scipy_problem(Ws, xis):
         return (model(p, False)[0] - xip).ravel()
 
     def jac(p):
-        J = model(p, True)[2]                                    # (V, n, 2, 12)
+        J = model(p, True)[2]  # (V, n, 2, 12)
         out = np.zeros((V, J.shape[1], 2, 6 + 6 * V))
         out[..., :6] = J[..., 6:12]
         for v in range(V):
-            out[v, ..., 6 + 6 * v:12 + 6 * v] = J[v, ..., 0:6]
+            out[v, ..., 6 + 6 * v : 12 + 6 * v] = J[v, ..., 0:6]
         return out.reshape(-1, 6 + 6 * V)
 
     return fun, jac
@@ -133,25 +132,45 @@ def scipy_comparison(rng):
     lin = linear_calibration(W, xi)
     fun, jac = _scipy_problem([W], [xi])
     p0 = _start_vector([lin])
-    tol = {"ftol": 1e-12, "xtol": 1e-10, "gtol": 1e-10}             # calibrate's defaults
+    tol = {"ftol": 1e-12, "xtol": 1e-10, "gtol": 1e-10}  # calibrate's defaults
     t_ours, t_sp, res, sp = _median_times(
         lambda: calibrate(W, xi, initial=lin),
-        lambda: least_squares(fun, p0, jac, method="lm", x_scale="jac", **tol), 100)
+        lambda: least_squares(fun, p0, jac, method="lm", x_scale="jac", **tol),
+        100,
+    )
     ours = _start_vector([res.camera])
     std = np.r_[res.std[6:12], res.std[0:6]]
-    rows.append(("1 view x 432 pts, from the linear start", t_ours, t_sp, res.rms,
-                 np.sqrt(2 * sp.cost / len(W)), np.max(np.abs(ours - sp.x) / std)))
+    rows.append(
+        (
+            "1 view x 432 pts, from the linear start",
+            t_ours,
+            t_sp,
+            res.rms,
+            np.sqrt(2 * sp.cost / len(W)),
+            np.max(np.abs(ours - sp.x) / std),
+        )
+    )
 
     W, xis = _checkerboard_views(rng)
-    start = _initial_views([W] * len(xis), xis, None)[3]          # Zhang's closed form, as calibrate_views'
+    start = _initial_views([W] * len(xis), xis, None)[3]  # Zhang's closed form, as calibrate_views'
     fun, jac = _scipy_problem([W] * len(xis), xis)
     p0 = _start_vector(start)
     t_ours, t_sp, res, sp = _median_times(
         lambda: calibrate_views(W, xis, initial=list(start)),
-        lambda: least_squares(fun, p0, jac, method="lm", x_scale="jac", **tol), 5)
+        lambda: least_squares(fun, p0, jac, method="lm", x_scale="jac", **tol),
+        5,
+    )
     ours = _start_vector(res.cameras)
-    rows.append(("20 views x 156 corners (dense for scipy)", t_ours, t_sp, res.rms,
-                 np.sqrt(2 * sp.cost / (len(W) * len(xis))), np.max(np.abs(ours[:6] - sp.x[:6]) / res.std)))
+    rows.append(
+        (
+            "20 views x 156 corners (dense for scipy)",
+            t_ours,
+            t_sp,
+            res.rms,
+            np.sqrt(2 * sp.cost / (len(W) * len(xis))),
+            np.max(np.abs(ours[:6] - sp.x[:6]) / res.std),
+        )
+    )
     return rows
 
 
@@ -167,25 +186,30 @@ def main():
     obj, img = [W], [xi.reshape(-1, 1, 2)]
     t_ours, t_cv, res, out = _median_times(
         lambda: calibrate(W, xi),
-        lambda: cv2.calibrateCamera(obj, img, (640, 480), K0.copy(), np.zeros(5), flags=flags), 200)
+        lambda: cv2.calibrateCamera(obj, img, (640, 480), K0.copy(), np.zeros(5), flags=flags),
+        200,
+    )
     rows.append(("calibrate, 1 view x 432 pts (3-D)", t_ours, t_cv, res.rms, out[0]))
 
     W, xis = _checkerboard_views(rng)
     flags = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     obj, img = [W] * len(xis), [x.reshape(-1, 1, 2) for x in xis]
     t_ours, t_cv, res, out = _median_times(
-        lambda: calibrate_views(W, xis),
-        lambda: cv2.calibrateCamera(obj, img, (640, 480), None, None, flags=flags), 30)
+        lambda: calibrate_views(W, xis), lambda: cv2.calibrateCamera(obj, img, (640, 480), None, None, flags=flags), 30
+    )
     rows.append(("calibrate_views, 20 views x 156 corners", t_ours, t_cv, res.rms, out[0]))
 
-    print(f"{'case':42s} {'camcourse':>12s} {'OpenCV':>12s} {'ratio':>7s} {'rms ours (px)':>16s} "
-          f"{'rms OpenCV (px)':>16s}")
+    print(
+        f"{'case':42s} {'camcourse':>12s} {'OpenCV':>12s} {'ratio':>7s} {'rms ours (px)':>16s} {'rms OpenCV (px)':>16s}"
+    )
     for name, a, b, ra, rb in rows:
         print(f"{name:42s} {a * 1e3:9.2f} ms {b * 1e3:9.2f} ms {a / b:7.2f} {ra:16.12f} {rb:16.12f}")
 
     print()
-    print(f"{'Levenberg-Marquardt, same start and Jacobian':42s} {'camcourse':>12s} {'least_sq lm':>12s} "
-          f"{'ratio':>7s} {'rms ours (px)':>16s} {'rms scipy (px)':>16s} {'max |dp|/std':>13s}")
+    print(
+        f"{'Levenberg-Marquardt, same start and Jacobian':42s} {'camcourse':>12s} {'least_sq lm':>12s} "
+        f"{'ratio':>7s} {'rms ours (px)':>16s} {'rms scipy (px)':>16s} {'max |dp|/std':>13s}"
+    )
     for name, a, b, ra, rb, dz in scipy_comparison(np.random.default_rng(0)):
         print(f"{name:42s} {a * 1e3:9.2f} ms {b * 1e3:9.2f} ms {a / b:7.2f} {ra:16.12f} {rb:16.12f} {dz:13.2e}")
 

@@ -36,8 +36,11 @@ except ImportError:  # pragma: no cover
 DATA = Path(os.environ.get("CAMCOURSE_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 if not DATA.is_dir() and Path("/work/shared/data").is_dir():
     DATA = Path("/work/shared/data")
-TITLES = {"bouguet": "Bouguet 640x480 12x13", "stereo": "OpenCV left/right 640x480 9x6",
-          "learning": "Learning OpenCV 1600x1200 12x12"}
+TITLES = {
+    "bouguet": "Bouguet 640x480 12x13",
+    "stereo": "OpenCV left/right 640x480 9x6",
+    "learning": "Learning OpenCV 1600x1200 12x12",
+}
 STRESSES = ["upscale4", "spot", "gradient", "gamma", "jpeg10", "blur3"]
 
 
@@ -65,8 +68,10 @@ def sb(u8, inner):
 
 
 def found_table(quick):
-    print(f"{'set':<34} {'condition':<9} {'boards':>6} {'camcourse':>10} {'classic':>8} {'SB':>5} "
-          f"{'t ours':>8} {'t classic':>9} {'t SB':>7}")
+    print(
+        f"{'set':<34} {'condition':<9} {'boards':>6} {'camcourse':>10} {'classic':>8} {'SB':>5} "
+        f"{'t ours':>8} {'t classic':>9} {'t SB':>7}"
+    )
     rms_rows = []
     for name, title in TITLES.items():
         inner = SETS[name][2]
@@ -75,7 +80,7 @@ def found_table(quick):
             continue
         for kind in ["none"] + STRESSES:
             if kind != "none" and "Learning" in title:
-                continue                   # 1600 x 1200 already; the issue stresses the 640 x 480 sets
+                continue  # 1600 x 1200 already; the issue stresses the 640 x 480 sets
             use = paths[::2] if quick else paths
             counts, times, views = np.zeros(3, int), [[], [], []], []
             for p in use:
@@ -88,8 +93,11 @@ def found_table(quick):
                 if kind == "none":
                     views.append((res[0][0], res[2][0] if res[2][0] is not None else res[1][0], u8.shape))
             med = [np.median(t) * 1e3 for t in times]
-            print(f"{title:<34} {kind:<9} {len(use):>6} {counts[0]:>10} {counts[1]:>8} {counts[2]:>5} "
-                  f"{med[0]:>6.0f}ms {med[1]:>7.0f}ms {med[2]:>5.0f}ms", flush=True)
+            print(
+                f"{title:<34} {kind:<9} {len(use):>6} {counts[0]:>10} {counts[1]:>8} {counts[2]:>5} "
+                f"{med[0]:>6.0f}ms {med[1]:>7.0f}ms {med[2]:>5.0f}ms",
+                flush=True,
+            )
             if kind == "none":
                 rms_rows.append((title, inner, views))
     return rms_rows
@@ -104,9 +112,14 @@ def rms_table(rms_rows):
         W = checkerboard(inner, 1.0)
         res = calibrate_views(W, np.array([a for a, _ in both]))
         size = views[0][2][::-1]
-        rms_cv = cv2.calibrateCamera([W.astype(np.float32)] * len(both),
-                                     [b.astype(np.float32) for _, b in both], size, None, None,
-                                     flags=cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST)[0]
+        rms_cv = cv2.calibrateCamera(
+            [W.astype(np.float32)] * len(both),
+            [b.astype(np.float32) for _, b in both],
+            size,
+            None,
+            None,
+            flags=cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
+        )[0]
         print(f"{title:<34} {len(both):>6} {res.rms:>10.4f} {rms_cv:>8.4f}")
 
 
@@ -114,12 +127,18 @@ def speed():
     photo = DATA / "opencv_stereo" / "left01.jpg"
     paths = sorted((DATA / "opencv_stereo").glob("*.jpg"))
     if paths:
-        t = np.array([[min(timed(f, cv2.imread(str(p), 0), (9, 6))[1] for _ in range(3))
-                       for f in (ours, classic, sb)] for p in paths])
+        t = np.array(
+            [
+                [min(timed(f, cv2.imread(str(p), 0), (9, 6))[1] for _ in range(3)) for f in (ours, classic, sb)]
+                for p in paths
+            ]
+        )
         med = np.median(t, axis=0) * 1e3
-        print(f"\n640x480 OpenCV samples, median of best-of-3: camcourse {med[0]:.0f} ms, classic "
-              f"{med[1]:.1f} ms, SB {med[2]:.0f} ms; camcourse / classic = {med[0] / med[1]:.1f} "
-              f"(target <= 8)")
+        print(
+            f"\n640x480 OpenCV samples, median of best-of-3: camcourse {med[0]:.0f} ms, classic "
+            f"{med[1]:.1f} ms, SB {med[2]:.0f} ms; camcourse / classic = {med[0] / med[1]:.1f} "
+            f"(target <= 8)"
+        )
     if photo.is_file():
         u8 = cv2.resize(cv2.imread(str(photo), 0), (4000, 3000), interpolation=cv2.INTER_CUBIC)
     else:
@@ -127,8 +146,10 @@ def speed():
         cam = look_at(W.mean(0) + [2.0, -1.0, -12.0], W.mean(0), pi=(2000.0, 1500.0), s=(3500.0, 3500.0))
         u8 = np.round(render_checkerboard(cam, (9, 6), 1.0, (4000, 3000)) * 255).astype(np.uint8)
     t = [min(timed(f, u8, (9, 6))[1] for _ in range(2)) for f in (ours, sb)]
-    print(f"4000x3000: camcourse {t[0]:.2f} s, findChessboardCornersSB {t[1]:.2f} s, ratio {t[0] / t[1]:.2f} "
-          f"(target <= 1)")
+    print(
+        f"4000x3000: camcourse {t[0]:.2f} s, findChessboardCornersSB {t[1]:.2f} s, ratio {t[0] / t[1]:.2f} "
+        f"(target <= 1)"
+    )
 
 
 def refinement_accuracy():
@@ -138,8 +159,9 @@ def refinement_accuracy():
     errs = {"saddle": [], "lines": [], "cornerSubPix": []}
     for v in range(8):
         eye = W.mean(0) + np.array([rng.uniform(-4, 4), rng.uniform(-3, 3), -rng.uniform(10, 14)])
-        cam = look_at(eye, W.mean(0) + rng.uniform(-1, 1, 3) * [1, 1, 0], pi=(320.0, 240.0),
-                      s=(600.0, 600.0), k=(-0.2, 0.05))
+        cam = look_at(
+            eye, W.mean(0) + rng.uniform(-1, 1, 3) * [1, 1, 0], pi=(320.0, 240.0), s=(600.0, 600.0), k=(-0.2, 0.05)
+        )
         img = render_checkerboard(cam, (9, 6), 1.0)
         truth = cam.project(W)
         for noise in (0.0, 0.02):
@@ -159,8 +181,10 @@ def refinement_accuracy():
     for k, e in errs.items():
         if e:
             e = np.concatenate(e)
-            print(f"  {k:<13} views {len(errs[k]):>2}  median {np.median(e):.4f} px  p95 {np.percentile(e, 95):.4f} px"
-                  f"  max {e.max():.4f} px")
+            print(
+                f"  {k:<13} views {len(errs[k]):>2}  median {np.median(e):.4f} px  p95 {np.percentile(e, 95):.4f} px"
+                f"  max {e.max():.4f} px"
+            )
 
 
 def main():

@@ -28,8 +28,9 @@ def _plain_nbclient(path: Path) -> float:
 
     nb = nbformat.read(path, as_version=4)
     start = time.perf_counter()
-    NotebookClient(nb, timeout=60, kernel_name="python3", allow_errors=True,
-                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    NotebookClient(
+        nb, timeout=60, kernel_name="python3", allow_errors=True, resources={"metadata": {"path": str(path.parent)}}
+    ).execute()
     return time.perf_counter() - start
 
 
@@ -37,8 +38,9 @@ def _grade(paths, out: Path, jobs: int) -> float:
     from camcourse.grading.batch import grade_submissions
 
     start = time.perf_counter()
-    grades = grade_submissions(paths, out / "grades.csv", out / "feedback", jobs=jobs, timeout=60,
-                               progress=False, log=lambda msg: None)
+    grades = grade_submissions(
+        paths, out / "grades.csv", out / "feedback", jobs=jobs, timeout=60, progress=False, log=lambda msg: None
+    )
     seconds = time.perf_counter() - start
     bad = [g.student for g in grades.values() if g.total != g.max_points]
     if bad:
@@ -55,7 +57,7 @@ def _grader_side(sources, work: Path) -> tuple:
     for src in sources:
         data = src.read_bytes()
         subs.append(submissions.Submission(src.stem, src, data=data, sha256="x", source=str(src)))
-    batch._prepare(subs[0], b"k" * 32)             # imports (IPython's transformer) once
+    batch._prepare(subs[0], b"k" * 32)  # imports (IPython's transformer) once
     start = time.perf_counter()
     reps = 3
     for _ in range(reps):
@@ -65,8 +67,9 @@ def _grader_side(sources, work: Path) -> tuple:
     st = GraderState(work / "state")
     recs = []
     for i in range(200):
-        g = batch.SubmissionGrade(f"student{i:03d}", "0" * 64, exercise="02-rotations",
-                                  questions=[batch.QuestionGrade("skew", 1, 1, 8, 8)])
+        g = batch.SubmissionGrade(
+            f"student{i:03d}", "0" * 64, exercise="02-rotations", questions=[batch.QuestionGrade("skew", 1, 1, 8, 8)]
+        )
         recs.append(st.save(g.record()))
     out = report.ReportWriter(None, work / "render", work / "render" / "fb")
     start = time.perf_counter()
@@ -103,14 +106,18 @@ def main() -> None:
         print(f"{'name':58s} {'camcourse':>10s} {'peer':>10s} {'ratio':>7s}")
         for name, ours, theirs in rows:
             print(f"{name:58s} {ours:10.2f} {theirs:10.2f} {ours / theirs:7.2f}")
-        print("peer: plain nbclient running the same notebook (batch figures: peer time scaled to "
-              f"{BATCH} notebooks on {JOBS} jobs); target: <= 2 s per submission")
+        print(
+            "peer: plain nbclient running the same notebook (batch figures: peer time scaled to "
+            f"{BATCH} notebooks on {JOBS} jobs); target: <= 2 s per submission"
+        )
         from camcourse.grading.sandbox import select_mode
 
         print(f"sandbox mode: {select_mode(True).name}")
         prepare, render = _grader_side(sources, work)
-        print(f"{'grader side per submission (parse, static + copy check, inputs, expected), ms':58s} "
-              f"{1000 * prepare:10.1f}")
+        print(
+            f"{'grader side per submission (parse, static + copy check, inputs, expected), ms':58s} "
+            f"{1000 * prepare:10.1f}"
+        )
         print(f"{'state + CSV + feedback rendered per record (200 records), ms':58s} {1000 * render:10.2f}")
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -42,7 +42,7 @@ def plain_numpy_capture(sensor, flux, t, rng):
 
 
 def main():
-    printoptions = np.get_printoptions()   # colour-demosaicing switches to legacy printing
+    printoptions = np.get_printoptions()  # colour-demosaicing switches to legacy printing
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         import colour_demosaicing as cd
@@ -60,7 +60,7 @@ def main():
     t_bil = best_time(lambda: demosaic_bilinear(raw32, "RGGB"), 5)
     t_mal = best_time(lambda: demosaic_malvar(raw32, "RGGB"), 3)
     t_copy = best_time(lambda: rgb32.copy(), 5)
-    t_cv = best_time(lambda: cv2.cvtColor(raw16, cv2.COLOR_BayerBG2RGB), 5)   # OpenCV's name for RGGB
+    t_cv = best_time(lambda: cv2.cvtColor(raw16, cv2.COLOR_BayerBG2RGB), 5)  # OpenCV's name for RGGB
     t_cd_bil = best_time(lambda: cd.demosaicing_CFA_Bayer_bilinear(raw64, "RGGB"), 2)
     t_cd_mal = best_time(lambda: cd.demosaicing_CFA_Bayer_Malvar2004(raw64, "RGGB"), 1)
     rows += [
@@ -84,8 +84,7 @@ def main():
     print(f"{'name':28s} {'camcourse':>10s}  {'peer':32s} {'peer time':>10s} {'ratio':>7s}")
     for name, ours, peer, theirs in rows:
         print(f"{name:28s} {ours:10.3f}  {peer:32s} {theirs:10.3f} {ours / theirs:7.2f}")
-    print("targets: demosaic_bilinear <= 0.15 s, demosaic_malvar <= 0.5 s, "
-          "Sensor.capture <= 0.6 s")
+    print("targets: demosaic_bilinear <= 0.15 s, demosaic_malvar <= 0.5 s, Sensor.capture <= 0.6 s")
 
 
 if __name__ == "__main__":

@@ -59,8 +59,7 @@ def as_float_array(a, name: str, *, finite: bool = True, ndim: int | None = None
     return arr
 
 
-def as_points(a, name: str, dim: int, *, min_count: int | None = None,
-              batch: bool = True) -> np.ndarray:
+def as_points(a, name: str, dim: int, *, min_count: int | None = None, batch: bool = True) -> np.ndarray:
     """Check an array of points with last axis ``dim``.
 
     ``batch=True`` accepts any leading axes ``(..., dim)``; ``batch=False``
@@ -289,8 +288,7 @@ def as_int_in_range(a, name: str, lo: int, hi: int) -> int:
     return int(a)
 
 
-def as_scalar_in_range(a, name: str, lo: float, hi: float, *, lo_open: bool = False,
-                       hi_open: bool = False) -> float:
+def as_scalar_in_range(a, name: str, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False) -> float:
     """Check a finite real number in the interval from ``lo`` to ``hi`` (closed unless ``*_open``)."""
     x = as_finite_scalar(a, name)
     if (x <= lo if lo_open else x < lo) or (x >= hi if hi_open else x > hi):
@@ -311,20 +309,19 @@ def broadcast_shape(shapes: dict, *, what: str = "") -> tuple:
         names = list(shapes)
         joined = ", ".join(names[:-1]) + f" and {names[-1]}" if len(names) > 1 else names[0]
         got = ", ".join(f"{name} {_shape_str(shape)}" for name, shape in shapes.items())
-        raise ValueError(f"{joined} must broadcast against each other (numpy rules{what}), "
-                         f"got shapes {got}") from None
+        raise ValueError(f"{joined} must broadcast against each other (numpy rules{what}), got shapes {got}") from None
 
 
-def as_int_pair(value, name: str, labels: str = "(cols, rows)", minimum: int = 1,
-                kind: str | None = None) -> tuple[int, int]:
+def as_int_pair(
+    value, name: str, labels: str = "(cols, rows)", minimum: int = 1, kind: str | None = None
+) -> tuple[int, int]:
     """Check a pair of integers ``>= minimum``, such as a grid size or an image size.
 
     ``kind`` replaces the words ``integers >= minimum`` in the message.
     """
     ok = isinstance(value, (tuple, list, np.ndarray)) and len(value) == 2 and all(_is_integer(v) for v in value)
     if not ok or min(int(v) for v in value) < minimum:
-        raise ValueError(f"{name} must be a pair {labels} of {kind or f'integers >= {minimum}'}, "
-                         f"got {value!r}")
+        raise ValueError(f"{name} must be a pair {labels} of {kind or f'integers >= {minimum}'}, got {value!r}")
     return int(value[0]), int(value[1])
 
 
@@ -360,7 +357,6 @@ def as_camera(camera, name: str = "camera"):
         ...
     ValueError: camera must be a camcourse.camera.Camera, got str
     """
-    if not any(cls.__module__ == "camcourse.camera" and cls.__qualname__ == "Camera"
-               for cls in type(camera).__mro__):
+    if not any(cls.__module__ == "camcourse.camera" and cls.__qualname__ == "Camera" for cls in type(camera).__mro__):
         raise ValueError(f"{name} must be a camcourse.camera.Camera, got {type(camera).__name__}")
     return camera

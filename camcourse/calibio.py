@@ -133,7 +133,7 @@ def read_image(source, name=None):
         img = _open_upright(data)
     except FileNotFoundError:
         raise ValueError(f"source: no such file {source!r}") from None
-    except Exception as exc:      # Pillow raises several types for undecodable data
+    except Exception as exc:  # Pillow raises several types for undecodable data
         raise ValueError(f"{label}: not an image Pillow can read ({type(exc).__name__}: {exc})") from None
     return _to_photo(img, str(label))
 
@@ -168,8 +168,9 @@ def read_photos(folder):
         raise ValueError(f"folder must be a directory of photographs, got {str(folder)!r}")
     files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
     if not files:
-        raise ValueError(f"folder {str(folder)!r} holds no photograph (files ending in "
-                         f"{', '.join(IMAGE_SUFFIXES)}, any case)")
+        raise ValueError(
+            f"folder {str(folder)!r} holds no photograph (files ending in {', '.join(IMAGE_SUFFIXES)}, any case)"
+        )
     return [read_image(p) for p in files]
 
 
@@ -207,14 +208,16 @@ def photos_from_upload(value):
     photos = []
     for item in items:
         if not isinstance(item, dict) or "name" not in item or "content" not in item:
-            raise ValueError("value must hold dicts with 'name' and 'content' (a FileUpload's value), "
-                             f"got {item!r:.80}")
+            raise ValueError(
+                f"value must hold dicts with 'name' and 'content' (a FileUpload's value), got {item!r:.80}"
+            )
         if Path(item["name"]).suffix.lower() in IMAGE_SUFFIXES:
             photos.append(read_image(bytes(item["content"]), name=item["name"]))
     return sorted(photos, key=lambda p: p.name)
 
 
 # ----------------------------------------------------------------------------------- results
+
 
 @dataclasses.dataclass(frozen=True)
 class CalibrationRecord:
@@ -311,11 +314,18 @@ class CalibrationRecord:
         """
         cam = result.cameras[0]
         K, dist, _, _ = cam.to_opencv()
-        return cls(K=K, dist=dist, model=getattr(result, "model", "radial"),
-                   image_size=(int(image_size[0]), int(image_size[1])), rms=float(result.rms),
-                   per_view_rms=np.array(result.per_view_rms, float), view_names=tuple(view_names),
-                   std=np.array(result.std, float), inner_corners=tuple(int(v) for v in inner_corners),
-                   square=float(square))
+        return cls(
+            K=K,
+            dist=dist,
+            model=getattr(result, "model", "radial"),
+            image_size=(int(image_size[0]), int(image_size[1])),
+            rms=float(result.rms),
+            per_view_rms=np.array(result.per_view_rms, float),
+            view_names=tuple(view_names),
+            std=np.array(result.std, float),
+            inner_corners=tuple(int(v) for v in inner_corners),
+            square=float(square),
+        )
 
 
 def _as_record(calibration):
@@ -324,8 +334,9 @@ def _as_record(calibration):
     record = getattr(calibration, "record", None)
     if callable(record):
         return record()
-    raise ValueError("calibration must be a CalibrationRecord or a lab PhotoCalibration, "
-                     f"got {type(calibration).__name__}")
+    raise ValueError(
+        f"calibration must be a CalibrationRecord or a lab PhotoCalibration, got {type(calibration).__name__}"
+    )
 
 
 def _num(v):
@@ -402,11 +413,17 @@ def load_json(path):
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
         return CalibrationRecord(
-            K=_arr(np.ravel(doc["camera_matrix"])).reshape(3, 3), dist=_arr(doc["distortion_coefficients"]),
-            model=str(doc["model"]), image_size=tuple(int(v) for v in doc["image_size"]),
-            rms=float(doc["rms"]), per_view_rms=_arr(doc.get("per_view_rms", [])),
-            view_names=tuple(doc.get("view_names", [])), std=_arr(doc.get("std", [])),
-            inner_corners=tuple(doc.get("inner_corners", (0, 0))), square=float(doc.get("square", 1.0)))
+            K=_arr(np.ravel(doc["camera_matrix"])).reshape(3, 3),
+            dist=_arr(doc["distortion_coefficients"]),
+            model=str(doc["model"]),
+            image_size=tuple(int(v) for v in doc["image_size"]),
+            rms=float(doc["rms"]),
+            per_view_rms=_arr(doc.get("per_view_rms", [])),
+            view_names=tuple(doc.get("view_names", [])),
+            std=_arr(doc.get("std", [])),
+            inner_corners=tuple(doc.get("inner_corners", (0, 0))),
+            square=float(doc.get("square", 1.0)),
+        )
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"path: {str(path)!r} is not a camcourse calibration JSON ({exc})") from None
 
@@ -414,8 +431,7 @@ def load_json(path):
 def _yaml_matrix(name, a):
     a = np.atleast_2d(np.asarray(a, float))
     data = ", ".join(repr(float(v)) for v in a.ravel())
-    return (f"{name}: !!opencv-matrix\n   rows: {a.shape[0]}\n   cols: {a.shape[1]}\n   dt: d\n"
-            f"   data: [ {data} ]\n")
+    return f"{name}: !!opencv-matrix\n   rows: {a.shape[0]}\n   cols: {a.shape[1]}\n   dt: d\n   data: [ {data} ]\n"
 
 
 def save_opencv_yaml(path, calibration):
@@ -447,14 +463,18 @@ def save_opencv_yaml(path, calibration):
     ([-0.2, 0.1, 0.0, 0.0, 0.0], 'radial')
     """
     rec = _as_record(calibration)
-    text = ["%YAML:1.0\n---\n",
-            f"image_width: {int(rec.image_size[0])}\n", f"image_height: {int(rec.image_size[1])}\n",
-            f"board_width: {int(rec.inner_corners[0])}\n", f"board_height: {int(rec.inner_corners[1])}\n",
-            f"square_size: {float(rec.square)!r}\n",
-            f"distortion_model: {json.dumps(rec.model)}\n",
-            _yaml_matrix("camera_matrix", rec.K),
-            _yaml_matrix("distortion_coefficients", np.asarray(rec.dist, float)[None]),
-            f"avg_reprojection_error: {float(rec.rms)!r}\n"]
+    text = [
+        "%YAML:1.0\n---\n",
+        f"image_width: {int(rec.image_size[0])}\n",
+        f"image_height: {int(rec.image_size[1])}\n",
+        f"board_width: {int(rec.inner_corners[0])}\n",
+        f"board_height: {int(rec.inner_corners[1])}\n",
+        f"square_size: {float(rec.square)!r}\n",
+        f"distortion_model: {json.dumps(rec.model)}\n",
+        _yaml_matrix("camera_matrix", rec.K),
+        _yaml_matrix("distortion_coefficients", np.asarray(rec.dist, float)[None]),
+        f"avg_reprojection_error: {float(rec.rms)!r}\n",
+    ]
     if len(rec.per_view_rms):
         text.append(_yaml_matrix("per_view_reprojection_errors", np.asarray(rec.per_view_rms, float)[:, None]))
     if rec.view_names:
@@ -532,16 +552,22 @@ def load_opencv_yaml(path):
             raise ValueError(f"path: {str(path)!r} has no {need!r} node (not an OpenCV calibration file)")
     dist = np.ravel(nodes.get("distortion_coefficients", np.zeros(5)))
     if np.any(dist[5:] != 0):
-        raise ValueError(f"path: distortion_coefficients has nonzero terms beyond k3 ({dist.tolist()}), "
-                         "which camcourse does not model")
+        raise ValueError(
+            f"path: distortion_coefficients has nonzero terms beyond k3 ({dist.tolist()}), "
+            "which camcourse does not model"
+        )
     d5 = np.zeros(5)
-    d5[:min(5, dist.size)] = dist[:5]
+    d5[: min(5, dist.size)] = dist[:5]
     model = nodes.get("distortion_model", "opencv5" if np.any(d5[2:]) else "radial")
     per_view = np.ravel(nodes.get("per_view_reprojection_errors", np.zeros(0)))
     return CalibrationRecord(
-        K=np.asarray(nodes["camera_matrix"], float).reshape(3, 3), dist=d5, model=str(model),
+        K=np.asarray(nodes["camera_matrix"], float).reshape(3, 3),
+        dist=d5,
+        model=str(model),
         image_size=(int(nodes["image_width"]), int(nodes["image_height"])),
-        rms=float(nodes.get("avg_reprojection_error", np.nan)), per_view_rms=per_view,
+        rms=float(nodes.get("avg_reprojection_error", np.nan)),
+        per_view_rms=per_view,
         view_names=tuple(nodes.get("view_names", ())),
         inner_corners=(int(nodes.get("board_width", 0)), int(nodes.get("board_height", 0))),
-        square=float(nodes.get("square_size", 1.0)))
+        square=float(nodes.get("square_size", 1.0)),
+    )

@@ -35,8 +35,10 @@ __all__ = ["perspective", "Camera"]
 
 def _behind_message(name, X3):
     bad = np.flatnonzero(np.ravel(X3) <= 0)
-    return (f"{name} has {bad.size} point(s) at or behind the camera (X3 <= 0), first at flat index "
-            f"{bad[0]}; the perspective projection is undefined there")
+    return (
+        f"{name} has {bad.size} point(s) at or behind the camera (X3 <= 0), first at flat index "
+        f"{bad[0]}; the perspective projection is undefined there"
+    )
 
 
 def perspective(X: ArrayLike) -> NDArray[np.float64]:
@@ -124,8 +126,9 @@ class Camera:
     if TYPE_CHECKING:
         # What the generated __init__ accepts, for type checkers only (the runtime
         # __init__ is still the one dataclasses writes).
-        def __init__(self, rotvec: ArrayLike, t: ArrayLike, pi: ArrayLike, s: ArrayLike,
-                     k: ArrayLike = (0.0, 0.0)) -> None: ...
+        def __init__(
+            self, rotvec: ArrayLike, t: ArrayLike, pi: ArrayLike, s: ArrayLike, k: ArrayLike = (0.0, 0.0)
+        ) -> None: ...
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -135,8 +138,7 @@ class Camera:
         set_(self, "s", _vector(self.s, "s", 2))
         k = as_float_array(self.k, "k")
         if k.shape not in ((2,), (5,)):
-            raise ValueError("k must have shape (2,) as (k1, k2) or (5,) as (k1, k2, p1, p2, k3), "
-                             f"got {k.shape}")
+            raise ValueError(f"k must have shape (2,) as (k1, k2) or (5,) as (k1, k2, p1, p2, k3), got {k.shape}")
         set_(self, "k", _vector(k, "k", k.size))
         if np.any(self.s <= 0):
             raise ValueError(f"s must be positive (pixels per canonical unit), got {self.s.tolist()}")
@@ -306,16 +308,20 @@ class Camera:
         if not np.any(self.k):
             return y
         if self.k.size == 5 and method == "brent":
-            raise ValueError("method='brent' inverts the radial model only; this camera has the "
-                             "five-coefficient model, inverted with method='newton'")
+            raise ValueError(
+                "method='brent' inverts the radial model only; this camera has the "
+                "five-coefficient model, inverted with method='newton'"
+            )
         try:
             # The private entry points: xi, hence y, and k are checked already.
             if self.k.size == 5:
                 return _undistort5(y, self.k)
             return _undistort(y, self.k, method)
-        except ValueError as exc:   # the only one left: y outside the invertible range
-            raise ValueError(f"xi has points outside the image circle of the lens model, where "
-                             f"y = S^-1 (xi - pi) cannot be undistorted: {exc}") from None
+        except ValueError as exc:  # the only one left: y outside the invertible range
+            raise ValueError(
+                f"xi has points outside the image circle of the lens model, where "
+                f"y = S^-1 (xi - pi) cannot be undistorted: {exc}"
+            ) from None
 
     # --- parameter vector and OpenCV --------------------------------------------------
     def to_vector(self) -> np.ndarray:
@@ -358,8 +364,10 @@ class Camera:
         """
         p = as_float_array(p, "p")
         if p.shape not in ((12,), (15,)):
-            raise ValueError("p must have shape (12,) as [r(3), t(3), pi(2), s(2), k(2)] or (15,) with "
-                             f"p1, p2, k3 appended, got {p.shape}")
+            raise ValueError(
+                "p must have shape (12,) as [r(3), t(3), pi(2), s(2), k(2)] or (15,) with "
+                f"p1, p2, k3 appended, got {p.shape}"
+            )
         return cls(rotvec=p[0:3], t=p[3:6], pi=p[6:8], s=p[8:10], k=p[10:])
 
     def to_opencv(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -394,12 +402,11 @@ class Camera:
         ([[800.0, 0.0, 320.0], [0.0, 790.0, 240.0]], [-0.1, 0.01, 0.0, 0.0, 0.0], [-1.0, -2.0, 10.0])
         """
         dist = np.zeros(5)
-        dist[:self.k.size] = self.k
+        dist[: self.k.size] = self.k
         return self.K, dist, self.rotvec.copy(), -self.R @ self.t
 
     @classmethod
-    def from_opencv(cls, K: ArrayLike, dist: ArrayLike | None, rvec: ArrayLike,
-                    tvec: ArrayLike) -> Camera:
+    def from_opencv(cls, K: ArrayLike, dist: ArrayLike | None, rvec: ArrayLike, tvec: ArrayLike) -> Camera:
         """Build a camera from OpenCV's ``(K, dist, rvec, tvec)``.
 
         Parameters
@@ -440,8 +447,10 @@ class Camera:
             raise ValueError(f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}")
         dist = _opencv_dist(dist)
         if not (K[0, 0] > 0 and K[1, 1] > 0):
-            raise ValueError(f"K must have positive fx = K[0, 0] and fy = K[1, 1] (they become "
-                             f"s = (s1, s2), and s must be positive), got {K[0, 0]:g} and {K[1, 1]:g}")
+            raise ValueError(
+                f"K must have positive fx = K[0, 0] and fy = K[1, 1] (they become "
+                f"s = (s1, s2), and s must be positive), got {K[0, 0]:g} and {K[1, 1]:g}"
+            )
         rvec = as_float_array(rvec, "rvec").ravel()
         tvec = as_float_array(tvec, "tvec").ravel()
         if rvec.shape != (3,) or tvec.shape != (3,):
@@ -451,8 +460,7 @@ class Camera:
         return cls(rotvec=rvec, t=-R.T @ tvec, pi=K[:2, 2], s=(K[0, 0], K[1, 1]), k=k)
 
     @classmethod
-    def from_matrix(cls, R: ArrayLike, t: ArrayLike, pi: ArrayLike, s: ArrayLike,
-                    k: ArrayLike = (0.0, 0.0)) -> Camera:
+    def from_matrix(cls, R: ArrayLike, t: ArrayLike, pi: ArrayLike, s: ArrayLike, k: ArrayLike = (0.0, 0.0)) -> Camera:
         """Build a camera from a rotation matrix instead of a rotation vector.
 
         ``R`` is converted with :func:`camcourse.rotation.matrix_to_rotvec`
@@ -497,8 +505,8 @@ class Camera:
     def __repr__(self) -> str:
         def f(a):
             return "(" + ", ".join(f"{v:.6g}" for v in a) + ")"
-        return (f"Camera(rotvec={f(self.rotvec)}, t={f(self.t)}, pi={f(self.pi)}, "
-                f"s={f(self.s)}, k={f(self.k)})")
+
+        return f"Camera(rotvec={f(self.rotvec)}, t={f(self.t)}, pi={f(self.pi)}, s={f(self.s)}, k={f(self.k)})"
 
 
 def _opencv_dist(dist) -> np.ndarray:
@@ -514,17 +522,22 @@ def _opencv_dist(dist) -> np.ndarray:
     if arr.size == 0:
         return np.zeros(5)
     if not (arr.ndim == 1 or (arr.ndim == 2 and 1 in arr.shape)):
-        raise ValueError(f"dist must be a vector of shape (n,), (1, n) or (n, 1) as OpenCV takes it, "
-                         f"got shape {arr.shape}")
+        raise ValueError(
+            f"dist must be a vector of shape (n,), (1, n) or (n, 1) as OpenCV takes it, got shape {arr.shape}"
+        )
     arr = arr.ravel()
     if arr.size not in _OPENCV_DIST_SIZES:
-        raise ValueError(f"dist must have 4, 5, 8, 12 or 14 coefficients (OpenCV's lengths: k1, k2, p1, p2"
-                         f"[, k3[, k4, k5, k6[, s1..s4[, tx, ty]]]]), or be None or empty for no "
-                         f"distortion; got {arr.size}: {arr.tolist()}")
+        raise ValueError(
+            f"dist must have 4, 5, 8, 12 or 14 coefficients (OpenCV's lengths: k1, k2, p1, p2"
+            f"[, k3[, k4, k5, k6[, s1..s4[, tx, ty]]]]), or be None or empty for no "
+            f"distortion; got {arr.size}: {arr.tolist()}"
+        )
     if np.any(arr[5:] != 0):
-        raise ValueError("dist has nonzero rational, thin-prism or tilt terms (entries 5 and on, after "
-                         "k1, k2, p1, p2, k3), which camcourse does not model; got "
-                         f"{arr.tolist()}")
+        raise ValueError(
+            "dist has nonzero rational, thin-prism or tilt terms (entries 5 and on, after "
+            "k1, k2, p1, p2, k3), which camcourse does not model; got "
+            f"{arr.tolist()}"
+        )
     out = np.zeros(5)
-    out[:min(arr.size, 5)] = arr[:5]
+    out[: min(arr.size, 5)] = arr[:5]
     return out

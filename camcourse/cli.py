@@ -86,8 +86,10 @@ def lab_command(args: argparse.Namespace, environ: Mapping[str, str] | None = No
     if folder is None:
         folder = _checkout()
         if folder is None:
-            raise CommandError("no course folder given and none next to the package: "
-                               "run `camcourse init course`, then `camcourse lab course`")
+            raise CommandError(
+                "no course folder given and none next to the package: "
+                "run `camcourse init course`, then `camcourse lab course`"
+            )
     folder = Path(folder).resolve()
     if not folder.is_dir():
         raise CommandError(f"folder {str(folder)!r} does not exist (make one with `camcourse init {folder.name}`)")
@@ -200,11 +202,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"camcourse {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("lab", help="start JupyterLab on the course", usage="%(prog)s [FOLDER] [options] [-- jupyter options]")
+    p = sub.add_parser(
+        "lab", help="start JupyterLab on the course", usage="%(prog)s [FOLDER] [options] [-- jupyter options]"
+    )
     p.add_argument("--dir", help="course folder to serve (default: FOLDER, else the repository checkout)")
     p.add_argument("--no-browser", action="store_true", help="do not try to open a browser")
-    p.add_argument("extra", nargs=argparse.REMAINDER, metavar="FOLDER ...",
-                   help="the course folder (from `camcourse init`), then options passed to jupyter lab")
+    p.add_argument(
+        "extra",
+        nargs=argparse.REMAINDER,
+        metavar="FOLDER ...",
+        help="the course folder (from `camcourse init`), then options passed to jupyter lab",
+    )
     p.set_defaults(func=_cmd_lab)
 
     p = sub.add_parser("init", help="copy the course (student edition) into a new folder")
@@ -218,10 +226,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("release", help="write student notebooks from instructor sources, or the student edition")
     p.add_argument("source", nargs="?", help="folder of instructor notebooks (default: exercises/source)")
     p.add_argument("-o", "--output", help="output folder (default: exercises/; the edition's folder with --edition)")
-    p.add_argument("--check", action="store_true",
-                   help="write nothing; exit 1 if the student notebooks differ from a fresh release (for CI)")
-    p.add_argument("--edition", choices=["student"],
-                   help="write the whole student edition (lectures, exercises, library, no solutions) to -o")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="write nothing; exit 1 if the student notebooks differ from a fresh release (for CI)",
+    )
+    p.add_argument(
+        "--edition",
+        choices=["student"],
+        help="write the whole student edition (lectures, exercises, library, no solutions) to -o",
+    )
     p.set_defaults(func=_cmd_release)
 
     p = sub.add_parser("grade", help="grade a folder (or list) of submitted notebooks")
@@ -236,15 +250,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state", help="grader's private state folder (default: .camcourse-state next to the grades)")
     p.add_argument("--only", action="append", metavar="STUDENT", help="grade only this student (repeatable)")
     p.add_argument("--force", action="store_true", help="regrade submissions already graded")
-    p.add_argument("--keep-going", action="store_true",
-                   help="run the cells after one that timed out or killed the kernel (default: stop there)")
-    p.add_argument("--unsafe-no-sandbox", action="store_true",
-                   help="grade even when no sandbox can be built (kernels then see the grader's files)")
+    p.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="run the cells after one that timed out or killed the kernel (default: stop there)",
+    )
+    p.add_argument(
+        "--unsafe-no-sandbox",
+        action="store_true",
+        help="grade even when no sandbox can be built (kernels then see the grader's files)",
+    )
     p.add_argument("--roster", help="CSV of the students expected to submit (column 'student')")
-    p.add_argument("--deadline", action="append", metavar="[EXERCISE=]WHEN",
-                   help="deadline, ISO date-time (repeatable, one per exercise)")
-    p.add_argument("--late-penalty", type=float, default=10.0, metavar="PERCENT",
-                   help="percent of the points lost per day started late (default: 10)")
+    p.add_argument(
+        "--deadline",
+        action="append",
+        metavar="[EXERCISE=]WHEN",
+        help="deadline, ISO date-time (repeatable, one per exercise)",
+    )
+    p.add_argument(
+        "--late-penalty",
+        type=float,
+        default=10.0,
+        metavar="PERCENT",
+        help="percent of the points lost per day started late (default: 10)",
+    )
     p.add_argument("--review-dir", help="folder of the written-answer review files (default: review/)")
     p.add_argument("--gradebook", help="gradebook across exercises (default: gradebook.csv)")
     p.add_argument("--canvas", help="also write a Canvas grade-import CSV here")
@@ -288,9 +317,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:
         # A role's install without this command's packages, or the student edition (no grader).
         missing = exc.name or str(exc)
-        hint = ("the student edition has no grader" if missing.startswith("camcourse.") else
-                "install the role that provides it: pip install 'camcourse[grade]' (release, grade) "
-                "or 'camcourse[lab]' (lab); see the README, Installs")
+        hint = (
+            "the student edition has no grader"
+            if missing.startswith("camcourse.")
+            else "install the role that provides it: pip install 'camcourse[grade]' (release, grade) "
+            "or 'camcourse[lab]' (lab); see the README, Installs"
+        )
         print(f"{parser.prog} {args.command}: error: {missing} is not installed here; {hint}", file=sys.stderr)
         return 2
     except (CommandError, ValueError, OSError) as exc:

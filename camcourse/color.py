@@ -61,7 +61,7 @@ def _phases(pattern):
     where = {}
     for k, ch in enumerate(pattern):
         where.setdefault(ch, []).append((k // 2, k % 2))
-    (ry, rx), = where["R"]
+    ((ry, rx),) = where["R"]
     return (ry, rx), (1 - ry, 1 - rx), (ry, 1 - rx), (1 - ry, rx)
 
 
@@ -104,7 +104,7 @@ def bayer_masks(shape, pattern="RGGB"):
     pattern = _check_pattern(pattern)
     masks = np.zeros((H, W, 3), dtype=bool)
     for k, ch in enumerate(pattern):
-        masks[k // 2::2, k % 2::2, _CHANNEL[ch]] = True
+        masks[k // 2 :: 2, k % 2 :: 2, _CHANNEL[ch]] = True
     return masks
 
 
@@ -138,15 +138,17 @@ def bayer_mosaic(rgb, pattern="RGGB"):
     pattern = _check_pattern(pattern)
     raw = np.empty(rgb.shape[:2], dtype=rgb.dtype)
     for k, ch in enumerate(pattern):
-        raw[k // 2::2, k % 2::2] = rgb[k // 2::2, k % 2::2, _CHANNEL[ch]]
+        raw[k // 2 :: 2, k % 2 :: 2] = rgb[k // 2 :: 2, k % 2 :: 2, _CHANNEL[ch]]
     return raw
 
 
 def _check_raw(raw):
     raw = as_float_array(raw, "raw")
     if raw.ndim != 2:
-        raise ValueError(f"raw must be a 2-D Bayer mosaic of shape (H, W), got shape {raw.shape}"
-                         + (" (a colour image? use bayer_mosaic first)" if raw.ndim == 3 else ""))
+        raise ValueError(
+            f"raw must be a 2-D Bayer mosaic of shape (H, W), got shape {raw.shape}"
+            + (" (a colour image? use bayer_mosaic first)" if raw.ndim == 3 else "")
+        )
     if min(raw.shape) < 2:
         raise ValueError(f"raw must be at least 2 x 2 (one Bayer tile), got shape {raw.shape}")
     if raw.dtype == np.float16:
@@ -170,11 +172,11 @@ def _demosaic(raw, pattern, radius, interpolate_site):
     out = np.empty((H, W, 3), dtype=raw.dtype)
     for y0 in range(0, H, _STRIP_ROWS):
         h = min(_STRIP_ROWS, H - y0)
-        P = padded[y0:y0 + h + 2 * r]
+        P = padded[y0 : y0 + h + 2 * r]
         # Split the strip into its four tile phases once, so that every later
         # operation reads contiguous rows instead of every other sample.
         Q = [[np.ascontiguousarray(P[a::2, b::2]) for b in (0, 1)] for a in (0, 1)]
-        o = out[y0:y0 + h]
+        o = out[y0 : y0 + h]
         for site, (dy, dx) in zip(("R", "B", "Gr", "Gb"), phases):
             rows, cols = (h - dy + 1) // 2, (W - dx + 1) // 2
             if rows <= 0 or cols <= 0:
@@ -183,7 +185,7 @@ def _demosaic(raw, pattern, radius, interpolate_site):
             def nb(oy, ox, dy=dy, dx=dx, rows=rows, cols=cols):
                 # the neighbour at offset (oy, ox) of every pixel of this phase
                 Y, X = dy + oy + r, dx + ox + r
-                return Q[Y % 2][X % 2][Y // 2:Y // 2 + rows, X // 2:X // 2 + cols]
+                return Q[Y % 2][X % 2][Y // 2 : Y // 2 + rows, X // 2 : X // 2 + cols]
 
             interpolate_site(site, nb, o[dy::2, dx::2])
     return out
@@ -265,10 +267,10 @@ def _malvar_site(site, nb, o):
         g += nb(0, -1)
         g += nb(0, 1)
         g *= 0.25
-        g += 0.5 * lap          # alpha = 1/2
+        g += 0.5 * lap  # alpha = 1/2
         o[..., 1] = g
         d *= 0.25
-        d += 0.75 * lap         # gamma = 3/4
+        d += 0.75 * lap  # gamma = 3/4
         o[..., other] = d
     else:
         horiz, vert = (0, 2) if site == "Gr" else (2, 0)
@@ -472,4 +474,4 @@ def psnr(a, b, data_range):
     mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
     if mse == 0.0:
         return float("inf")
-    return float(10.0 * np.log10(rng_ ** 2 / mse))
+    return float(10.0 * np.log10(rng_**2 / mse))

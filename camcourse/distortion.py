@@ -60,8 +60,7 @@ def _as_dist(k) -> np.ndarray:
     """``(k1, k2)`` (the notes' radial model) or ``(k1, k2, p1, p2, k3)`` (OpenCV's five)."""
     k = as_float_array(k, "k")
     if k.shape not in ((2,), (5,)):
-        raise ValueError("k must have shape (2,) as (k1, k2) or (5,) as (k1, k2, p1, p2, k3), "
-                         f"got {k.shape}")
+        raise ValueError(f"k must have shape (2,) as (k1, k2) or (5,) as (k1, k2, p1, p2, k3), got {k.shape}")
     return k
 
 
@@ -157,7 +156,7 @@ def max_radius(k: ArrayLike) -> float:
     # The discriminant b^2 - 4a, scaled by m^2 so that it neither under- nor overflows.
     m = max(abs(b), np.sqrt(4 * abs(a)))
     disc = (b / m) ** 2 - (4 * a / m) / m
-    if disc < 0:            # g' has no real root: r delta(r) increases everywhere
+    if disc < 0:  # g' has no real root: r delta(r) increases everywhere
         return float("inf")
     q = -0.5 * (b + np.copysign(m * np.sqrt(disc), b))
     with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
@@ -171,7 +170,7 @@ def _distorted_limit(k, r_max):
         return np.inf
     k1, k2 = k
     r2 = np.float64(r_max) ** 2
-    with np.errstate(over="ignore"):   # Horner form: r_max**4 alone can overflow for tiny k2
+    with np.errstate(over="ignore"):  # Horner form: r_max**4 alone can overflow for tiny k2
         return float(r_max * (1 + r2 * (k1 + k2 * r2)))
 
 
@@ -180,8 +179,9 @@ _TOL = 1e-14
 _MAX_ITERATIONS = 100
 
 
-def undistort(y: ArrayLike, k: ArrayLike, method: str = "newton", *, tol: float = _TOL,
-              max_iterations: int = _MAX_ITERATIONS) -> NDArray[np.float64]:
+def undistort(
+    y: ArrayLike, k: ArrayLike, method: str = "newton", *, tol: float = _TOL, max_iterations: int = _MAX_ITERATIONS
+) -> NDArray[np.float64]:
     """Invert radial distortion: find ``x`` with ``d(x) = y`` (§2.3).
 
     Parameters
@@ -235,8 +235,10 @@ def undistort(y: ArrayLike, k: ArrayLike, method: str = "newton", *, tol: float 
     max_iterations = as_int_at_least(max_iterations, 1, "max_iterations")
     if k.size == 5:
         if method == "brent":
-            raise ValueError("method='brent' inverts the radial model (k of shape (2,)) only; "
-                             "the five-coefficient model is inverted with method='newton'")
+            raise ValueError(
+                "method='brent' inverts the radial model (k of shape (2,)) only; "
+                "the five-coefficient model is inverted with method='newton'"
+            )
         return _undistort5(y, k, tol, max_iterations)
     return _undistort(y, k, method, tol, max_iterations)
 
@@ -255,12 +257,13 @@ def _undistort(y, k, method="newton", tol=_TOL, max_iterations=_MAX_ITERATIONS):
             f"y has radius up to {rho.max():.6g}, beyond {rho_max:.6g}, the distorted radius at the fold of "
             f"k = ({k1:g}, {k2:g}) (undistorted radius {r_max:.6g}, where r (1 + k1 r^2 + k2 r^4) stops "
             "increasing); past the fold the inverse of the distortion does not exist or is not unique, "
-            "so undistort only inverts the part of the image inside it")
+            "so undistort only inverts the part of the image inside it"
+        )
     if method == "brent":
         r = _radius_brent(rho.ravel(), k1, k2, r_max).reshape(rho.shape)
     else:
         r = _radius_newton(rho, k1, k2, r_max, tol, max_iterations)
-    r = np.minimum(r, r_max)    # points in the rounding slack past the fold go to the fold
+    r = np.minimum(r, r_max)  # points in the rounding slack past the fold go to the fold
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(rho > 0, r / rho, 1.0)
     return y * scale[..., None]
@@ -290,7 +293,7 @@ def _distort5_jac(x0, x1, k, jac=True):
     y[..., 1] = x1 * delta + p1 * (r2 + 2.0 * x1 * x1) + 2.0 * p2 * xy
     if not jac:
         return y
-    dd = 2.0 * (k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2))    # 2 delta'
+    dd = 2.0 * (k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2))  # 2 delta'
     d00 = delta + dd * x0 * x0 + 2.0 * p1 * x1 + 6.0 * p2 * x0
     d11 = delta + dd * x1 * x1 + 6.0 * p1 * x1 + 2.0 * p2 * x0
     d01 = dd * xy + 2.0 * p1 * x0 + 2.0 * p2 * x1
@@ -361,7 +364,8 @@ def _undistort5(y, k, tol=_TOL, max_iterations=_MAX_ITERATIONS):
             f"y has {bad.size} point(s) (first at flat index {bad[0]}, {yf[bad[0]].tolist()}) that the "
             f"five-coefficient distortion k = {k.tolist()} does not reach from inside its fold (Newton "
             "found no solution with a positive Jacobian); past the fold the inverse of the distortion "
-            "does not exist or is not unique")
+            "does not exist or is not unique"
+        )
     return x.reshape(shape)
 
 
@@ -381,7 +385,7 @@ def _radius_newton(rho, k1, k2, r_max, tol, max_iterations):
     retry = []
     c3, c5 = 3 * k1, 5 * k2
     for start in range(0, rho.size, _CHUNK):
-        p = rho[start:start + _CHUNK]
+        p = rho[start : start + _CHUNK]
         r = p / np.maximum(1 + p * p * (k1 + k2 * p * p), 1e-3)
         for _ in range(12):
             r2 = r * r
@@ -402,7 +406,7 @@ def _radius_newton(rho, k1, k2, r_max, tol, max_iterations):
             if np.all(g <= tol * r):
                 break
         bad = ~((g <= tol * r) & (r >= 0) & (r <= r_max))
-        out[start:start + _CHUNK] = r
+        out[start : start + _CHUNK] = r
         if bad.any():
             retry.append(start + np.flatnonzero(bad))
     if retry:
@@ -463,8 +467,9 @@ def _radius_bracketed(rho, k1, k2, r_max, tol, max_iterations):
 
 def _radius_brent(rho, k1, k2, r_max):
     """The notes' route: Brent's method on each point's radius separately."""
+
     def g(r, target):
-        r2 = r * r     # Horner form, the same expression as the limit check in undistort
+        r2 = r * r  # Horner form, the same expression as the limit check in undistort
         return r * (1 + r2 * (k1 + k2 * r2)) - target
 
     out = np.empty_like(rho)
@@ -478,9 +483,8 @@ def _radius_brent(rho, k1, k2, r_max):
         while hi < r_max and g(hi, target) < 0:
             hi *= 2
         hi = min(hi, r_max)
-        if g(hi, target) <= 0:      # at the fold, within undistort's rounding slack
+        if g(hi, target) <= 0:  # at the fold, within undistort's rounding slack
             out[i] = hi
             continue
-        out[i] = brentq(g, 0.0, hi, args=(target,), xtol=1e-16 * target,
-                        rtol=4 * np.finfo(float).eps, maxiter=1000)
+        out[i] = brentq(g, 0.0, hi, args=(target,), xtol=1e-16 * target, rtol=4 * np.finfo(float).eps, maxiter=1000)
     return out

@@ -40,8 +40,16 @@ __all__ = ["build_student_edition", "course_files", "grader_only_modules", "pack
 #: Course material copied into every edition, as globs relative to the repository root.
 COURSE_GLOBS = ("notebooks/*.ipynb", "exercises/*.ipynb", "figures/*.png", "figures/*.svg", "docs/*.md")
 #: What installs the library in a full edition (missing ones are skipped).
-LIBRARY_FILES = ("pyproject.toml", "setup.py", "MANIFEST.in", "locks/build.txt", "locks/lab.txt",
-                 "binder/requirements.txt", "binder/runtime.txt", "binder/postBuild")
+LIBRARY_FILES = (
+    "pyproject.toml",
+    "setup.py",
+    "MANIFEST.in",
+    "locks/build.txt",
+    "locks/lab.txt",
+    "binder/requirements.txt",
+    "binder/runtime.txt",
+    "binder/postBuild",
+)
 LICENCE_FILES = ("LICENSE", "LICENSE-content", "CITATION.cff", "CHANGELOG.md")
 #: Never in an edition, wherever they sit: instructor material and grader output.
 EXCLUDED = ("*instructor*", "docs/grading*", "*solution*", "*/source/*", ".camcourse-state*", "grades*.csv", "*.pyc")
@@ -95,8 +103,9 @@ lab: .venv/.lab-stamp
 
 
 def _excluded(rel: str) -> bool:
-    return any(fnmatch.fnmatch(rel.lower(), pattern) or fnmatch.fnmatch("/" + rel.lower(), pattern)
-               for pattern in EXCLUDED)
+    return any(
+        fnmatch.fnmatch(rel.lower(), pattern) or fnmatch.fnmatch("/" + rel.lower(), pattern) for pattern in EXCLUDED
+    )
 
 
 def course_files(root: PathLike) -> list[str]:
@@ -184,8 +193,9 @@ def _library_files(root: Path) -> list[str]:
         rel = path.relative_to(package).as_posix()
         if not path.is_file() or "__pycache__" in rel or rel.startswith("_course/") or rel.endswith(".pyc"):
             continue
-        if rel in leave_out or any(rel.startswith(m[: -len("__init__.py")]) for m in leave_out
-                                   if m.endswith("/__init__.py")):
+        if rel in leave_out or any(
+            rel.startswith(m[: -len("__init__.py")]) for m in leave_out if m.endswith("/__init__.py")
+        ):
             continue
         files.append(f"camcourse/{rel}")
     return files

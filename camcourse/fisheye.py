@@ -42,13 +42,23 @@ __all__ = ["MODELS", "radius", "angle", "project", "polynomial_radius", "fit_rad
 MODELS = ("perspective", "equidistant", "equisolid", "stereographic", "orthographic")
 
 # Largest angle each model can represent one to one (radians).
-_LIMIT = {"perspective": np.pi / 2, "equidistant": np.pi, "equisolid": np.pi,
-          "stereographic": np.pi, "orthographic": np.pi / 2}
+_LIMIT = {
+    "perspective": np.pi / 2,
+    "equidistant": np.pi,
+    "equisolid": np.pi,
+    "stereographic": np.pi,
+    "orthographic": np.pi / 2,
+}
 
 
 # Largest canonical radius each model reaches (the inverse's domain).
-_RHO_LIMIT = {"perspective": np.inf, "equidistant": np.inf, "equisolid": 2.0, "stereographic": np.inf,
-              "orthographic": 1.0}
+_RHO_LIMIT = {
+    "perspective": np.inf,
+    "equidistant": np.inf,
+    "equisolid": 2.0,
+    "stereographic": np.inf,
+    "orthographic": 1.0,
+}
 
 _Map = Callable[[np.ndarray], np.ndarray]
 # Each model's rho(theta) and its inverse theta(rho), side by side so that a
@@ -77,8 +87,9 @@ def _in_range(values, name, limits, model):
     a = as_float_array(values, name)
     top = limits[model]
     if np.any(a < 0) or np.any(a >= top):
-        raise ValueError(f"{name} must be in [0, {top:.6g}) for the {model} model, "
-                         f"got values from {a.min():.6g} to {a.max():.6g}")
+        raise ValueError(
+            f"{name} must be in [0, {top:.6g}) for the {model} model, got values from {a.min():.6g} to {a.max():.6g}"
+        )
     return a
 
 
@@ -166,8 +177,10 @@ def project(X: ArrayLike, model: str = "equidistant") -> NDArray[np.float64]:
     side = np.hypot(X[..., 0], X[..., 1])
     theta = np.arctan2(side, X[..., 2])
     if np.any((side == 0) & (X[..., 2] <= 0)):
-        raise ValueError("X must not contain the camera centre or points straight behind it "
-                         "(their direction from the axis is undefined)")
+        raise ValueError(
+            "X must not contain the camera centre or points straight behind it "
+            "(their direction from the axis is undefined)"
+        )
     rho = np.asarray(radius(theta, model))
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(side > 0, rho / np.where(side > 0, side, 1.0), 0.0)
@@ -197,8 +210,9 @@ def polynomial_radius(theta: ArrayLike, k: ArrayLike) -> float | NDArray[np.floa
     return _scalar_or_array(out)
 
 
-def fit_radial_polynomial(theta_max: float, model: str = "equidistant",
-                          samples: int = 200) -> tuple[NDArray[np.float64], float, float]:
+def fit_radial_polynomial(
+    theta_max: float, model: str = "equidistant", samples: int = 200
+) -> tuple[NDArray[np.float64], float, float]:
     """Least-squares ``(k1, k2)`` making ``polynomial_radius`` imitate a fisheye up to ``theta_max``.
 
     ``g(tan theta) = tan theta + k1 tan^3 theta + k2 tan^5 theta`` is linear

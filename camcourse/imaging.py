@@ -41,8 +41,15 @@ from .optics import defocus as _defocus
 from .rotation import matrix_to_rotvec
 from .targets import Target
 
-__all__ = ["look_at", "render_target", "render_checkerboard", "render_circle_grid", "pixel_rays",
-           "visible_face", "sensor_noise"]
+__all__ = [
+    "look_at",
+    "render_target",
+    "render_checkerboard",
+    "render_circle_grid",
+    "pixel_rays",
+    "visible_face",
+    "sensor_noise",
+]
 
 
 def _image_size(image_size) -> tuple[int, int]:
@@ -221,8 +228,19 @@ def visible_face(camera, target, image_size=(640, 480)):
     return np.where(valid, face, -1)
 
 
-def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=0.1, light=0.9,
-                  background=0.5, defocus=None, noise=None, rng=None):
+def render_target(
+    camera,
+    target,
+    image_size=(640, 480),
+    *,
+    supersample=8,
+    dark=0.1,
+    light=0.9,
+    background=0.5,
+    defocus=None,
+    noise=None,
+    rng=None,
+):
     """Photograph a target through a camera: a synthetic image with known ground truth.
 
     A pixel averages the light over its area (a box filter, like a sensor
@@ -282,8 +300,10 @@ def render_target(camera, target, image_size=(640, 480), *, supersample=8, dark=
     if not isinstance(target, Target):
         raise ValueError(f"target must be a camcourse.targets.Target, got {type(target).__name__}")
     supersample = as_int_in_range(supersample, "supersample", 1, 16)
-    shades = tuple(as_scalar_in_range(v, name, 0.0, 1.0) for v, name in
-                   ((dark, "dark"), (light, "light"), (background, "background")))
+    shades = tuple(
+        as_scalar_in_range(v, name, 0.0, 1.0)
+        for v, name in ((dark, "dark"), (light, "light"), (background, "background"))
+    )
     if noise is not None and not callable(noise):
         raise ValueError(f"noise must be a callable noise(image, rng) or None, got {type(noise).__name__}")
     if defocus is not None:
@@ -401,8 +421,7 @@ def sensor_noise(sensor, peak_flux, exposure_time):
     return noise
 
 
-def render_checkerboard(camera, inner_corners=(9, 6), square=1.0, image_size=(640, 480), *,
-                        margin=None, **kwargs):
+def render_checkerboard(camera, inner_corners=(9, 6), square=1.0, image_size=(640, 480), *, margin=None, **kwargs):
     """Photograph a flat checkerboard (:meth:`Target.checkerboard`); see :func:`render_target`.
 
     The checkerboard target of §2.2 (Setup, Figure 6 right), imaged as in
@@ -437,8 +456,7 @@ def render_checkerboard(camera, inner_corners=(9, 6), square=1.0, image_size=(64
     return render_target(camera, Target.checkerboard(inner_corners, square, margin), image_size, **kwargs)
 
 
-def render_circle_grid(camera, grid=(7, 5), spacing=1.0, radius=0.3, image_size=(640, 480), *,
-                       margin=None, **kwargs):
+def render_circle_grid(camera, grid=(7, 5), spacing=1.0, radius=0.3, image_size=(640, 480), *, margin=None, **kwargs):
     """Photograph a flat grid of dark circles (:meth:`Target.circle_grid`); see :func:`render_target`.
 
     The circle target of §2.2 (Setup, Figure 6 left). Each circle is imaged as

@@ -119,16 +119,23 @@ def _detect_one(image, inner_corners, partial):
 
     from .features import find_checkerboard_corners
 
-    key = (hashlib.sha1(np.ascontiguousarray(image).view(np.uint8).ravel()).hexdigest(), image.shape,
-           str(image.dtype), tuple(int(v) for v in inner_corners), bool(partial))
+    key = (
+        hashlib.sha1(np.ascontiguousarray(image).view(np.uint8).ravel()).hexdigest(),
+        image.shape,
+        str(image.dtype),
+        tuple(int(v) for v in inner_corners),
+        bool(partial),
+    )
     if key not in _DETECTIONS:
         try:
             if partial:
                 try:
                     xi, index = find_checkerboard_corners(image, inner_corners, partial=True)
                 except TypeError:
-                    raise ValueError("partial=True needs a find_checkerboard_corners with a partial mode; "
-                                     "this camcourse's detector has none") from None
+                    raise ValueError(
+                        "partial=True needs a find_checkerboard_corners with a partial mode; "
+                        "this camcourse's detector has none"
+                    ) from None
             else:
                 xi = find_checkerboard_corners(image, inner_corners)
                 index = np.arange(len(xi))
@@ -176,8 +183,13 @@ def detect_corners(photos, inner_corners, partial=False):
     found, failed = [], []
     for p in photos:
         if p.size != size:
-            failed.append((p.name, f"its size {p.size[0]} x {p.size[1]} differs from the first photo's "
-                                   f"{size[0]} x {size[1]} (one camera, one image size; rotated?)"))
+            failed.append(
+                (
+                    p.name,
+                    f"its size {p.size[0]} x {p.size[1]} differs from the first photo's "
+                    f"{size[0]} x {size[1]} (one camera, one image size; rotated?)",
+                )
+            )
             continue
         try:
             xi, index = _detect_one(p.image, inner_corners, partial)
@@ -189,6 +201,7 @@ def detect_corners(photos, inner_corners, partial=False):
 
 
 # ----------------------------------------------------------------------------- calibration
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class PhotoCalibration:
@@ -243,21 +256,32 @@ class PhotoCalibration:
 
     def record(self):
         """The :class:`camcourse.calibio.CalibrationRecord` to save (JSON or OpenCV YAML)."""
-        return calibio.CalibrationRecord.from_result(self.result, self.image_size, self.names,
-                                                     self.inner_corners, self.square)
+        return calibio.CalibrationRecord.from_result(
+            self.result, self.image_size, self.names, self.inner_corners, self.square
+        )
 
 
 def _calibrate(found, failed, W, size, inner, square, model, excluded=()):
     use = [f for f in found if f[0] not in excluded]
     if len(use) < 3:
         why = "; ".join(f"{n}: {r}" for n, r in failed) or "none failed"
-        raise ValueError(f"photos: the board was found in {len(use)} usable photo(s), a calibration needs "
-                         f"at least 3 at different tilts (left out: {why})")
+        raise ValueError(
+            f"photos: the board was found in {len(use)} usable photo(s), a calibration needs "
+            f"at least 3 at different tilts (left out: {why})"
+        )
     res = calibrate_views([W[i] for _, _, i in use], [xi for _, xi, _ in use], model=model)
-    return PhotoCalibration(result=res, names=tuple(n for n, _, _ in use), xi=tuple(x for _, x, _ in use),
-                            index=tuple(i for _, _, i in use), W=W, image_size=size,
-                            inner_corners=tuple(int(v) for v in inner), square=float(square),
-                            failed=tuple(failed), excluded=tuple(excluded))
+    return PhotoCalibration(
+        result=res,
+        names=tuple(n for n, _, _ in use),
+        xi=tuple(x for _, x, _ in use),
+        index=tuple(i for _, _, i in use),
+        W=W,
+        image_size=size,
+        inner_corners=tuple(int(v) for v in inner),
+        square=float(square),
+        failed=tuple(failed),
+        excluded=tuple(excluded),
+    )
 
 
 def calibrate_corners(names, xi, index, image_size, inner_corners, square=1.0, model="radial"):
@@ -293,15 +317,20 @@ def calibrate_corners(names, xi, index, image_size, inner_corners, square=1.0, m
     """
     names, xi, index = list(names), list(xi), list(index)
     if not (len(names) == len(xi) == len(index)):
-        raise ValueError(f"names, xi and index must have one entry per view, got {len(names)}, {len(xi)} "
-                         f"and {len(index)}")
+        raise ValueError(
+            f"names, xi and index must have one entry per view, got {len(names)}, {len(xi)} and {len(index)}"
+        )
     W = checkerboard(tuple(inner_corners), square)
     found = []
     for v, (n, x, i) in enumerate(zip(names, xi, index)):
         x = as_float_array(x, f"xi[{v}]")
         i = np.asarray(i)
-        if not np.issubdtype(i.dtype, np.integer) or i.ndim != 1 or i.size != len(x) or \
-                (i.size and (i.min() < 0 or i.max() >= len(W))):
+        if (
+            not np.issubdtype(i.dtype, np.integer)
+            or i.ndim != 1
+            or i.size != len(x)
+            or (i.size and (i.min() < 0 or i.max() >= len(W)))
+        ):
             raise ValueError(f"index[{v}] must be {len(x)} integers in [0, {len(W)}), got {i!r:.60}")
         found.append((str(n), x, i.astype(int)))
     size = (int(image_size[0]), int(image_size[1]))
@@ -378,8 +407,16 @@ def recalibrate(cal, exclude=(), model=None):
     if unknown:
         raise ValueError(f"exclude names photos that are not views of this calibration: {unknown}")
     found = list(zip(cal.names, cal.xi, cal.index))
-    return _calibrate(found, list(cal.failed), cal.W, cal.image_size, cal.inner_corners, cal.square,
-                      model or cal.model, excluded=cal.excluded + names)
+    return _calibrate(
+        found,
+        list(cal.failed),
+        cal.W,
+        cal.image_size,
+        cal.inner_corners,
+        cal.square,
+        model or cal.model,
+        excluded=cal.excluded + names,
+    )
 
 
 def outlier_views(cal, factor=2.0, corner_factor=6.0):
@@ -421,8 +458,10 @@ def outlier_views(cal, factor=2.0, corner_factor=6.0):
             reasons.append(f"its rms {rms[v]:.3f} px is {rms[v] / med:.1f} x the median view's {med:.3f} px")
         j = int(np.argmax(e))
         if e[j] > corner_factor * overall:
-            reasons.append(f"corner {int(cal.index[v][j])} is {e[j]:.2f} px off, {e[j] / overall:.1f} x the "
-                           "overall rms (a misplaced or blurred corner?)")
+            reasons.append(
+                f"corner {int(cal.index[v][j])} is {e[j]:.2f} px off, {e[j] / overall:.1f} x the "
+                "overall rms (a misplaced or blurred corner?)"
+            )
         if reasons:
             flagged.append((rms[v], name, "; ".join(reasons)))
     return [(n, r) for _, n, r in sorted(flagged, key=lambda t: -t[0])]
@@ -506,15 +545,20 @@ def coverage_advice(cal, threshold=0.25):
                 where = f"the {(_ROWS[r] if c == 1 else _COLS[c])} edge of the frame"
             else:
                 where = f"the {_ROWS[r]}-{_COLS[c]} corner of the frame"
-            out.append(f"{where}: {counts[r, c]} corner(s), against {best} in the best region; next, put the "
-                       f"board there, tilted, whole in the picture")
+            out.append(
+                f"{where}: {counts[r, c]} corner(s), against {best} in the best region; next, put the "
+                f"board there, tilted, whole in the picture"
+            )
     if not out:
-        out.append(f"every region of the frame has at least {threshold:.0%} of the best region's corners "
-                   f"({counts.min()} to {best}); more photos at new tilts still shrink the uncertainty")
+        out.append(
+            f"every region of the frame has at least {threshold:.0%} of the best region's corners "
+            f"({counts.min()} to {best}); more photos at new tilts still shrink the uncertainty"
+        )
     return out
 
 
 # ----------------------------------------------------------------------------- uncertainty
+
 
 def _intrinsic_jacobian(camera, x):
     """d xi / d(pi1, pi2, s1, s2, k...) at canonical points ``x`` (..., 2), camera pose fixed."""
@@ -548,9 +592,9 @@ def _projected_through_boards(result, theta, ni, kfree, X_views):
     k[kfree] += theta[4:ni]
     out = 0.0
     for v, (cam, P) in enumerate(zip(result.cameras, X_views)):
-        d = theta[ni + 6 * v:ni + 6 * v + 6]
+        d = theta[ni + 6 * v : ni + 6 * v + 6]
         R = rotvec_to_matrix(cam.rotvec + d[:3])
-        if P.shape[-1] == 4:          # a direction: rotate only
+        if P.shape[-1] == 4:  # a direction: rotate only
             X = P[..., :3] @ R.T
         else:
             X = (P - (cam.t + d[3:])) @ R.T
@@ -657,7 +701,7 @@ def projection_uncertainty(cal, step=16, distance=None, method="boards"):
         ray = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1)
         X_views = []
         for c in result.cameras:
-            if distance is None:        # a direction in the board's frame, flagged by a 4th entry
+            if distance is None:  # a direction in the board's frame, flagged by a 4th entry
                 X_views.append(np.concatenate([ray @ c.R, np.zeros(x.shape[:-1] + (1,))], axis=-1))
             else:
                 X = ray * (distance / np.linalg.norm(ray, axis=-1, keepdims=True))
@@ -669,8 +713,10 @@ def projection_uncertainty(cal, step=16, distance=None, method="boards"):
         for m in range(h.size):
             d = np.zeros(h.size)
             d[m] = h[m]
-            G[..., m] = (_projected_through_boards(result, d, ni, kfree, X_views)
-                         - _projected_through_boards(result, -d, ni, kfree, X_views)) / (2 * h[m])
+            G[..., m] = (
+                _projected_through_boards(result, d, ni, kfree, X_views)
+                - _projected_through_boards(result, -d, ni, kfree, X_views)
+            ) / (2 * h[m])
         S = G @ cov @ np.swapaxes(G, -1, -2)
     a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
     lam = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
@@ -679,6 +725,7 @@ def projection_uncertainty(cal, step=16, distance=None, method="boards"):
 
 
 # ----------------------------------------------------------------------------- undistortion
+
 
 def _inside_fold(camera, x):
     k = camera.k
@@ -779,8 +826,7 @@ def undistort_image(image, camera, new_camera=None, fill=0.0):
     planes = img[..., None] if img.ndim == 2 else img
     out = np.empty(planes.shape, float)
     for ch in range(planes.shape[2]):
-        out[..., ch] = map_coordinates(planes[..., ch].astype(float), coords, order=1, mode="constant",
-                                       cval=fill)
+        out[..., ch] = map_coordinates(planes[..., ch].astype(float), coords, order=1, mode="constant", cval=fill)
     out[~inside] = fill
     out = out[..., 0] if img.ndim == 2 else out
     if np.issubdtype(img.dtype, np.integer):
@@ -790,6 +836,7 @@ def undistort_image(image, camera, new_camera=None, fill=0.0):
 
 
 # ----------------------------------------------------------------------------- report
+
 
 def summary(cal):
     """A few lines on the calibration: intrinsics with standard deviations, rms, what to expect (§2.2).
@@ -810,7 +857,7 @@ def summary(cal):
     """
     r = cal.result
     n = sum(len(x) for x in cal.xi)
-    names = ["pi1", "pi2", "s1", "s2", "k1", "k2", "p1", "p2", "k3"][:4 + r.k.size]
+    names = ["pi1", "pi2", "s1", "s2", "k1", "k2", "p1", "p2", "k3"][: 4 + r.k.size]
     vals = np.r_[r.pi, r.s, r.k]
     lines = [f"{r.model} model, {len(cal.names)} views, {n} corners, {cal.image_size[0]} x {cal.image_size[1]} px"]
     lines += [f"  {nm:>3} = {v:11.4f} +- {sd:.4f}" for nm, v, sd in zip(names, vals, r.std)]
@@ -832,6 +879,7 @@ def summary(cal):
 # once, as the cell's value, and never again when pyplot flushes its open figures (which
 # would otherwise repeat it, depending on the timing of the kernel's messages). In a
 # script, save it with fig.savefig. Given an ax, a plot draws there and leaves it open.
+
 
 def _detach(fig):
     import matplotlib.pyplot as plt
@@ -926,8 +974,17 @@ def plot_residuals(cal, photos, views=None, scale=None, ncols=3):
         v = cal.names.index(name)
         ax.imshow(by_name[name].image, cmap="gray")
         xi, e = cal.xi[v], cal.result.residuals[v]
-        ax.quiver(xi[:, 0], xi[:, 1], e[:, 0] * scale, e[:, 1] * scale, color="tab:red", angles="xy",
-                  scale_units="xy", scale=1, width=0.006)
+        ax.quiver(
+            xi[:, 0],
+            xi[:, 1],
+            e[:, 0] * scale,
+            e[:, 1] * scale,
+            color="tab:red",
+            angles="xy",
+            scale_units="xy",
+            scale=1,
+            width=0.006,
+        )
         ax.set_title(f"{name}: {cal.result.per_view_rms[v]:.3f} px (x{scale:.0f})", fontsize=8)
     fig.tight_layout()
     return _detach(fig)
@@ -1038,6 +1095,7 @@ def plot_undistorted(photo, camera, new_camera=None):
 
 
 # ----------------------------------------------------------------------------- widget
+
 
 class PhotoUploader:
     """Upload photographs from the browser and turn them into :class:`~camcourse.calibio.Photo` (§2.2).

@@ -252,8 +252,9 @@ def image_distance(focal_length: ArrayLike, object_distance: ArrayLike) -> float
     return _out(f / (1.0 - np.divide(f, zo)))
 
 
-def circle_of_confusion(focal_length: ArrayLike, f_number: ArrayLike, focus_distance: ArrayLike,
-                        object_distance: ArrayLike) -> float | NDArray[np.float64]:
+def circle_of_confusion(
+    focal_length: ArrayLike, f_number: ArrayLike, focus_distance: ArrayLike, object_distance: ArrayLike
+) -> float | NDArray[np.float64]:
     """Diameter of the blur circle of a point at ``object_distance`` (thin lens, §1.1).
 
     The image plane sits at ``image_distance(f, focus_distance)``; the cone
@@ -325,8 +326,9 @@ def _defocus_budget(f_number, coc, wavelength):
         return np.where(left > 0, np.sqrt(np.where(left > 0, left, 1.0)), np.nan)
 
 
-def hyperfocal_distance(focal_length: ArrayLike, f_number: ArrayLike, coc: ArrayLike, *,
-                        wavelength: ArrayLike | None = None) -> float | NDArray[np.float64]:
+def hyperfocal_distance(
+    focal_length: ArrayLike, f_number: ArrayLike, coc: ArrayLike, *, wavelength: ArrayLike | None = None
+) -> float | NDArray[np.float64]:
     """Hyperfocal distance ``H = f^2 / (n c) + f`` (thin lens, exact; §1.1).
 
     Focusing at ``H`` makes the blur of a point at infinity exactly ``c``:
@@ -376,8 +378,14 @@ def hyperfocal_distance(focal_length: ArrayLike, f_number: ArrayLike, coc: Array
     return _out(f * f / (n * c) + f)
 
 
-def depth_of_field(focal_length: ArrayLike, f_number: ArrayLike, focus_distance: ArrayLike, coc: ArrayLike, *,
-                   wavelength: ArrayLike | None = None) -> tuple[float | NDArray[np.float64], float | NDArray[np.float64]]:
+def depth_of_field(
+    focal_length: ArrayLike,
+    f_number: ArrayLike,
+    focus_distance: ArrayLike,
+    coc: ArrayLike,
+    *,
+    wavelength: ArrayLike | None = None,
+) -> tuple[float | NDArray[np.float64], float | NDArray[np.float64]]:
     """Nearest and farthest distances whose blur circle is at most ``coc`` (§1.1).
 
     Solving ``circle_of_confusion(f, n, s, d) = c`` for ``d`` on either side of
@@ -508,11 +516,10 @@ def _disc_corner_area(x, y, r):
     x = np.minimum(x, r)
     y = np.minimum(y, r)
     t_star = np.sqrt(np.maximum(r * r - y * y, 0.0))
-    t_end = np.maximum(x, t_star)      # only used where the corner is outside
+    t_end = np.maximum(x, t_star)  # only used where the corner is outside
 
     def prim(t):
-        return 0.5 * (t * np.sqrt(np.maximum(r * r - t * t, 0.0))
-                      + r * r * np.arcsin(np.minimum(t / r, 1.0)))
+        return 0.5 * (t * np.sqrt(np.maximum(r * r - t * t, 0.0)) + r * r * np.arcsin(np.minimum(t / r, 1.0)))
 
     outside = y * t_star + prim(t_end) - prim(t_star)
     return np.where(x * x + y * y <= r * r, x * y, outside)
@@ -626,8 +633,7 @@ def defocus(image: ArrayLike, diameter: float, *, method: str = "auto") -> NDArr
     """
     img = as_float_array(image, "image")
     if img.ndim not in (2, 3) or min(img.shape) < 1:
-        raise ValueError(
-            f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
+        raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
     if method not in ("auto", "direct", "fft"):
         raise ValueError(f"method must be 'auto', 'direct' or 'fft', got {method!r}")
     kernel = pillbox_kernel(diameter)
@@ -637,13 +643,20 @@ def defocus(image: ArrayLike, diameter: float, *, method: str = "auto") -> NDArr
     if work.ndim == 2:
         out = _convolve2d(work, kernel, method)
     else:
-        out = np.stack([_convolve2d(work[..., ch], kernel, method)
-                        for ch in range(work.shape[2])], axis=-1)
+        out = np.stack([_convolve2d(work[..., ch], kernel, method) for ch in range(work.shape[2])], axis=-1)
     return out.astype(img.dtype, copy=False)
 
 
-def blur_by_depth(image: ArrayLike, depth: ArrayLike, focal_length: float, f_number: float,
-                  focus_distance: float, pixel_pitch: float, *, max_layers: int = 64) -> NDArray[np.float64]:
+def blur_by_depth(
+    image: ArrayLike,
+    depth: ArrayLike,
+    focal_length: float,
+    f_number: float,
+    focus_distance: float,
+    pixel_pitch: float,
+    *,
+    max_layers: int = 64,
+) -> NDArray[np.float64]:
     """Render the defocus of a scene made of flat layers at different depths.
 
     A teaching model of Figure 1(b) and (c): each distinct value of ``depth``
@@ -689,14 +702,13 @@ def blur_by_depth(image: ArrayLike, depth: ArrayLike, focal_length: float, f_num
     """
     img = as_float_array(image, "image")
     if img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
-        raise ValueError(
-            f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
+        raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
     z = as_positive(depth, "depth", allow_inf=True)
     z = np.asarray(z)
     if z.shape != img.shape[:2]:
         raise ValueError(
-            f"depth must have shape {tuple(img.shape[:2])} (the image's rows and "
-            f"columns), got {tuple(z.shape)}")
+            f"depth must have shape {tuple(img.shape[:2])} (the image's rows and columns), got {tuple(z.shape)}"
+        )
     f = as_finite_scalar(focal_length, "focal_length")
     n = as_finite_scalar(f_number, "f_number")
     pitch = as_positive_scalar(pixel_pitch, "pixel_pitch")
@@ -705,12 +717,13 @@ def blur_by_depth(image: ArrayLike, depth: ArrayLike, focal_length: float, f_num
     if levels.size > max_layers:
         raise ValueError(
             f"depth must have at most max_layers={max_layers} distinct values, got "
-            f"{levels.size}; quantize the depth map into layers first")
+            f"{levels.size}; quantize the depth map into layers first"
+        )
     diameters = np.atleast_1d(circle_of_confusion(f, n, focus_distance, levels)) / pitch
     work = img.astype(np.float64, copy=False)
     colour = np.zeros_like(work)
     alpha = np.zeros(img.shape[:2])
-    for level, diam in zip(levels[::-1], diameters[::-1]):   # far to near
+    for level, diam in zip(levels[::-1], diameters[::-1]):  # far to near
         mask = (z == level).astype(float)
         a = np.clip(defocus(mask, diam), 0.0, 1.0)
         c = defocus(work * (mask if work.ndim == 2 else mask[..., None]), diam)
@@ -725,6 +738,7 @@ def blur_by_depth(image: ArrayLike, depth: ArrayLike, focal_length: float, f_num
 # --------------------------------------------------------------------------------------
 # Diffraction (footnotes 2 and 4 of §1.1) and the pinhole's trade-off (introduction)
 # --------------------------------------------------------------------------------------
+
 
 def airy_diameter(f_number: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM) -> float | NDArray[np.float64]:
     """Diameter of the Airy disk, ``2.44 lambda n``: the blur of diffraction (footnote 2).
@@ -767,7 +781,9 @@ def airy_diameter(f_number: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_
     return _out(_AIRY_FACTOR * np.asarray(lam) * np.asarray(n))
 
 
-def airy_pattern(radius: ArrayLike, f_number: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM) -> float | NDArray[np.float64]:
+def airy_pattern(
+    radius: ArrayLike, f_number: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM
+) -> float | NDArray[np.float64]:
     """Relative intensity ``(2 J1(x) / x)^2``, ``x = pi r / (lambda n)``, of the Airy pattern.
 
     The image of a point through a perfect circular aperture (Fraunhofer
@@ -844,7 +860,9 @@ def combined_blur(*diameters: ArrayLike) -> float | NDArray[np.float64]:
     return _out(np.sqrt(sum(np.square(np.asarray(a, dtype=float)) for a in arrays)))
 
 
-def diffraction_limit_f_number(blur: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM) -> float | NDArray[np.float64]:
+def diffraction_limit_f_number(
+    blur: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM
+) -> float | NDArray[np.float64]:
     """F-number at which the Airy disk alone is ``blur`` wide: ``blur / (2.44 lambda)``.
 
     Past this f-number stopping down makes every point blurrier than
@@ -877,8 +895,12 @@ def diffraction_limit_f_number(blur: ArrayLike, wavelength: ArrayLike = GREEN_WA
     return _out(np.asarray(b) / (_AIRY_FACTOR * np.asarray(lam)))
 
 
-def sharpest_f_number(focal_length: ArrayLike, focus_distance: ArrayLike, object_distance: ArrayLike,
-                      wavelength: ArrayLike = GREEN_WAVELENGTH_MM) -> tuple[float | NDArray[np.float64], float | NDArray[np.float64]]:
+def sharpest_f_number(
+    focal_length: ArrayLike,
+    focus_distance: ArrayLike,
+    object_distance: ArrayLike,
+    wavelength: ArrayLike = GREEN_WAVELENGTH_MM,
+) -> tuple[float | NDArray[np.float64], float | NDArray[np.float64]]:
     """F-number that makes a point at ``object_distance`` sharpest, defocus and diffraction combined.
 
     The circle of confusion is ``A / n`` (``A = circle_of_confusion(f, 1, s,
@@ -919,16 +941,22 @@ def sharpest_f_number(focal_length: ArrayLike, focus_distance: ArrayLike, object
     """
     a_unit = np.asarray(circle_of_confusion(focal_length, 1.0, focus_distance, object_distance))
     if np.any(a_unit == 0):
-        raise ValueError("object_distance must differ from focus_distance (a point in focus has "
-                         "no defocus blur: the widest aperture is then the sharpest)")
+        raise ValueError(
+            "object_distance must differ from focus_distance (a point in focus has "
+            "no defocus blur: the widest aperture is then the sharpest)"
+        )
     lam = as_positive(wavelength, "wavelength")
     b = _AIRY_FACTOR * np.asarray(lam)
     _check_broadcast(blur=a_unit, wavelength=lam)
     return _out(np.sqrt(a_unit / b)), _out(np.sqrt(2.0 * a_unit * b))
 
 
-def pinhole_blur(diameter: ArrayLike, distance: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM,
-                 object_distance: ArrayLike = np.inf) -> tuple[float | NDArray[np.float64], float | NDArray[np.float64], float | NDArray[np.float64]]:
+def pinhole_blur(
+    diameter: ArrayLike,
+    distance: ArrayLike,
+    wavelength: ArrayLike = GREEN_WAVELENGTH_MM,
+    object_distance: ArrayLike = np.inf,
+) -> tuple[float | NDArray[np.float64], float | NDArray[np.float64], float | NDArray[np.float64]]:
     """Blur of a pinhole camera: the geometric shadow and diffraction combined (introduction).
 
     A pinhole of diameter ``a`` with the sensor ``v`` behind it lets a cone of
@@ -978,8 +1006,9 @@ def pinhole_blur(diameter: ArrayLike, distance: ArrayLike, wavelength: ArrayLike
     return _out(geometric), _out(diffraction), _out(np.hypot(geometric, diffraction))
 
 
-def best_pinhole_diameter(distance: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM,
-                          object_distance: ArrayLike = np.inf) -> float | NDArray[np.float64]:
+def best_pinhole_diameter(
+    distance: ArrayLike, wavelength: ArrayLike = GREEN_WAVELENGTH_MM, object_distance: ArrayLike = np.inf
+) -> float | NDArray[np.float64]:
     """Pinhole diameter of least total blur, ``sqrt(2.44 lambda v / (1 + v / d))``.
 
     ``pinhole_blur``'s total ``sqrt((a k)^2 + (B / a)^2)`` with ``k = 1 + v/d``
@@ -1019,8 +1048,10 @@ def best_pinhole_diameter(distance: ArrayLike, wavelength: ArrayLike = GREEN_WAV
 # Motion blur (§1.1: why fast subjects need wide apertures and short exposures)
 # --------------------------------------------------------------------------------------
 
-def motion_blur_length(speed: ArrayLike, exposure_time: ArrayLike, object_distance: ArrayLike,
-                       focal_length: ArrayLike) -> float | NDArray[np.float64]:
+
+def motion_blur_length(
+    speed: ArrayLike, exposure_time: ArrayLike, object_distance: ArrayLike, focal_length: ArrayLike
+) -> float | NDArray[np.float64]:
     """Length of the streak a moving point draws on the sensor during the exposure (§1.1).
 
     A point at distance ``d`` moving at ``speed`` parallel to the image plane
@@ -1095,8 +1126,7 @@ def motion_blur(image: ArrayLike, length: float, angle: float = 0.0) -> NDArray[
     """
     img = as_float_array(image, "image")
     if img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
-        raise ValueError(
-            f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
+        raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
     ln = as_finite_scalar(length, "length")
     if ln < 0:
         raise ValueError(f"length must be >= 0 (pixels), got {ln:g}")
@@ -1108,16 +1138,14 @@ def motion_blur(image: ArrayLike, length: float, angle: float = 0.0) -> NDArray[
     # Midpoints of equal sub-segments: the samples' spread matches the segment's.
     t = ((np.arange(samples) + 0.5) / samples - 0.5) * ln
     x = half + t * np.cos(th)
-    y = half - t * np.sin(th)           # rows grow downward
+    y = half - t * np.sin(th)  # rows grow downward
     kernel = np.zeros((2 * half + 1, 2 * half + 1))
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
     fx, fy = x - x0, y - y0
-    for dy, dx, w in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)),
-                      (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
+    for dy, dx, w in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)), (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
         np.add.at(kernel, (y0 + dy, x0 + dx), w)
     kernel /= kernel.sum()
     work = img.astype(np.float64, copy=False)
     if work.ndim == 2:
         return ndimage.convolve(work, kernel, mode="nearest")
-    return np.stack([ndimage.convolve(work[..., ch], kernel, mode="nearest")
-                     for ch in range(work.shape[2])], axis=-1)
+    return np.stack([ndimage.convolve(work[..., ch], kernel, mode="nearest") for ch in range(work.shape[2])], axis=-1)

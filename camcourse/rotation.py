@@ -57,8 +57,10 @@ def _too_long(r):
     Their angle modulo 2 pi is lost to rounding anyway; without this check the
     matrix would silently be all NaN.
     """
-    return ValueError(f"r must have length below 1e154 (its square must not overflow), got a vector "
-                      f"with a component of magnitude {np.abs(r).max():g}")
+    return ValueError(
+        f"r must have length below 1e154 (its square must not overflow), got a vector "
+        f"with a component of magnitude {np.abs(r).max():g}"
+    )
 
 
 def skew(v: ArrayLike) -> NDArray[np.float64]:
@@ -94,17 +96,20 @@ def rotvec_to_matrix(r: ArrayLike, *, return_jacobian: Literal[False] = ...) -> 
 
 
 @overload
-def rotvec_to_matrix(r: ArrayLike, *,
-                     return_jacobian: Literal[True]) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+def rotvec_to_matrix(
+    r: ArrayLike, *, return_jacobian: Literal[True]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
 
 
 @overload
-def rotvec_to_matrix(r: ArrayLike, *, return_jacobian: bool
-                     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+def rotvec_to_matrix(
+    r: ArrayLike, *, return_jacobian: bool
+) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]: ...
 
 
-def rotvec_to_matrix(r: ArrayLike, *, return_jacobian: bool = False
-                     ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]:
+def rotvec_to_matrix(
+    r: ArrayLike, *, return_jacobian: bool = False
+) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Rodrigues' formula: rotation vector to rotation matrix (App. B, Table 1).
 
     ``R = I cos(theta) + (1 - cos(theta)) u u^T + u_x sin(theta)`` with
@@ -174,11 +179,11 @@ def _rodrigues(r):
     # data that stays in the CPU cache, and no full-size (N, 3, 3) temporaries
     # are written with strided stores.
     for start in range(0, flat.shape[0], _BLOCK):
-        x, y, z = flat[start:start + _BLOCK].T.copy()
-        with np.errstate(over="ignore"):      # reported just below, as an error
+        x, y, z = flat[start : start + _BLOCK].T.copy()
+        with np.errstate(over="ignore"):  # reported just below, as an error
             theta2 = x * x + y * y + z * z
         if not theta2.max() < np.inf:
-            raise _too_long(flat[start:start + _BLOCK])
+            raise _too_long(flat[start : start + _BLOCK])
         theta = np.sqrt(theta2)
         c = np.cos(theta)
         nonzero = theta > 0
@@ -189,7 +194,7 @@ def _rodrigues(r):
         Bx, By, Bz = B * x, B * y, B * z
         Ax, Ay, Az = A * x, A * y, A * z
         Bxy, Bxz, Byz = Bx * y, Bx * z, By * z
-        out = result[start:start + _BLOCK].T
+        out = result[start : start + _BLOCK].T
         np.add(c, Bx * x, out=out[0])
         np.subtract(Bxy, Az, out=out[1])
         np.add(Bxz, Ay, out=out[2])
@@ -213,15 +218,17 @@ _SERIES_THETA = 1e-2
 
 def _series_coefficients(t2):
     """``a, b, a', b'`` from their Taylor series in ``t2 = theta^2`` (floats or arrays)."""
-    return (1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)),
-            0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)),
-            -1 / 3 + t2 / 30 - t2 ** 2 / 840 + t2 ** 3 / 45360,
-            -1 / 12 + t2 / 180 - t2 ** 2 / 6720 + t2 ** 3 / 453600)
+    return (
+        1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)),
+        0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)),
+        -1 / 3 + t2 / 30 - t2**2 / 840 + t2**3 / 45360,
+        -1 / 12 + t2 / 180 - t2**2 / 6720 + t2**3 / 453600,
+    )
 
 
 def _closed_coefficients(t, t2, sin, cos):
     """``a, b, a', b'`` in closed form, with ``sin``, ``cos`` from ``math`` or numpy."""
-    sn, cs, omc = sin(t), cos(t), 2.0 * sin(t / 2) ** 2      # omc: 1 - cos without cancellation
+    sn, cs, omc = sin(t), cos(t), 2.0 * sin(t / 2) ** 2  # omc: 1 - cos without cancellation
     return sn / t, omc / t2, (t * cs - sn) / (t2 * t), (t * sn - 2 * omc) / (t2 * t2)
 
 
@@ -231,11 +238,11 @@ def _jacobian_coefficients(th2):
         # One rotation (the single-view calibration's inner loop): scalar
         # maths is far cheaper than a dozen array operations on 0-d arrays.
         t2 = float(th2)
-        if t2 < _SERIES_THETA ** 2:
+        if t2 < _SERIES_THETA**2:
             return _series_coefficients(t2)
         return _closed_coefficients(math.sqrt(t2), t2, math.sin, math.cos)
-    small = th2 < _SERIES_THETA ** 2
-    big2 = np.where(small, 1.0, th2)     # keeps the closed forms finite where they are not used
+    small = th2 < _SERIES_THETA**2
+    big2 = np.where(small, 1.0, th2)  # keeps the closed forms finite where they are not used
     closed = _closed_coefficients(np.sqrt(big2), big2, np.sin, np.cos)
     return tuple(np.where(small, a, b) for a, b in zip(_series_coefficients(th2), closed))
 
@@ -252,10 +259,11 @@ def _rodrigues_jacobian(r):
     K = np.einsum("ijk,...i->...jk", _G, r)
     K2 = K @ K
     Kx = K[..., None, :, :]
-    GKKG = _G @ Kx + Kx @ _G                                  # G_i K + K G_i
+    GKKG = _G @ Kx + Kx @ _G  # G_i K + K G_i
     ri = r[..., None]
-    dR = (a[..., None] * _G + b[..., None] * GKKG
-          + (ap * ri)[..., None] * Kx + (bp * ri)[..., None] * K2[..., None, :, :])
+    dR = (
+        a[..., None] * _G + b[..., None] * GKKG + (ap * ri)[..., None] * Kx + (bp * ri)[..., None] * K2[..., None, :, :]
+    )
     return np.moveaxis(dR, -3, -1)
 
 
@@ -268,8 +276,11 @@ def _rotation_error(R9):
             dot = np.einsum("kn,kn->n", cols[i], cols[j])
             np.maximum(err, np.abs(dot - (i == j)), out=err)
     c0, c1, c2 = cols
-    det = (c0[0] * (c1[1] * c2[2] - c1[2] * c2[1]) - c0[1] * (c1[0] * c2[2] - c1[2] * c2[0])
-           + c0[2] * (c1[0] * c2[1] - c1[1] * c2[0]))
+    det = (
+        c0[0] * (c1[1] * c2[2] - c1[2] * c2[1])
+        - c0[1] * (c1[0] * c2[2] - c1[2] * c2[0])
+        + c0[2] * (c1[0] * c2[1] - c1[1] * c2[0])
+    )
     return err, det
 
 
@@ -323,15 +334,17 @@ def matrix_to_rotvec(R: ArrayLike, *, check: bool = True) -> NDArray[np.float64]
     # Blocks of nine contiguous component rows, as in rotvec_to_matrix: every
     # temporary below stays in the CPU cache.
     for start in range(0, flat.shape[0], _BLOCK):
-        R9 = flat[start:start + _BLOCK].T.copy()
+        R9 = flat[start : start + _BLOCK].T.copy()
         if check:
             err, det = _rotation_error(R9)
             if np.any(err > 1e-6):
-                raise ValueError(f"R must be orthogonal (|R^T R - I| <= 1e-6), got deviation {err.max():.3g}; "
-                                 "use nearest_rotation() first")
+                raise ValueError(
+                    f"R must be orthogonal (|R^T R - I| <= 1e-6), got deviation {err.max():.3g}; "
+                    "use nearest_rotation() first"
+                )
             if np.any(det < 0):
                 raise ValueError("R must have determinant +1, got a reflection (det R < 0)")
-        out[start:start + _BLOCK] = _rotvec_block(R9)
+        out[start : start + _BLOCK] = _rotvec_block(R9)
     return out.reshape(lead + (3,))
 
 
@@ -410,7 +423,7 @@ def canonical_rotvec(r: ArrayLike) -> NDArray[np.float64]:
     array([-0.5,  0. ,  0. ])
     """
     r = as_points(r, "r", 3)
-    with np.errstate(over="ignore"):          # reported just below, as an error
+    with np.errstate(over="ignore"):  # reported just below, as an error
         theta = np.sqrt(np.einsum("...i,...i->...", r, r))
     if theta.size and not theta.max() < np.inf:
         raise _too_long(r)

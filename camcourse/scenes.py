@@ -75,8 +75,7 @@ def bookshelf(shape=(150, 240), near=400.0, far=4000.0, book_width=(8, 15), seed
         raise ValueError(f"near must be less than far, got near={near:g}, far={far:g}")
     lo, hi = as_int_pair(book_width, "book_width", "(narrowest, widest + 1)")
     if not lo < hi:
-        raise ValueError(f"book_width must be (narrowest, widest + 1) with narrowest < widest + 1, "
-                         f"got {book_width!r}")
+        raise ValueError(f"book_width must be (narrowest, widest + 1) with narrowest < widest + 1, got {book_width!r}")
     gen = np.random.default_rng(seed)
     widths = gen.integers(lo, hi, size=max(1, W // lo))
     starts = np.concatenate([[0], np.cumsum(widths)])
@@ -84,9 +83,9 @@ def bookshelf(shape=(150, 240), near=400.0, far=4000.0, book_width=(8, 15), seed
     n_books = starts.size
     book_depths = 1.0 / np.linspace(1.0 / near, 1.0 / far, n_books)
     image = np.empty((H, W, 3))
-    image[:] = (0.55, 0.5, 0.42)                               # the wall
+    image[:] = (0.55, 0.5, 0.42)  # the wall
     rows = np.arange(H)[:, None]
-    image += 0.06 * np.sin(rows / 3.0 + np.arange(W)[None, :] / 5.0)[..., None]   # its texture
+    image += 0.06 * np.sin(rows / 3.0 + np.arange(W)[None, :] / 5.0)[..., None]  # its texture
     depth = np.full((H, W), 1.25 * far)
     focus_book = n_books // 3
     for b, x0 in enumerate(starts):
@@ -106,8 +105,8 @@ def bookshelf(shape=(150, 240), near=400.0, far=4000.0, book_width=(8, 15), seed
             image[top:, x0:x1][band] = band_colour
         else:
             for y0 in gen.integers(top + 4, H - 6, size=3):
-                image[y0:y0 + 3, x0 + 2:x1 - 2] = band_colour
-        image[top:, x0] *= 0.6                                 # the spine's edge
+                image[y0 : y0 + 3, x0 + 2 : x1 - 2] = band_colour
+        image[top:, x0] *= 0.6  # the spine's edge
         depth[top:, x0:x1] = book_depths[b]
     return np.clip(image, 0.0, 1.0), depth, book_depths, focus_book
 
@@ -149,7 +148,7 @@ def grey_chart(shape=(96, 160)):
     levels = np.geomspace(0.03, 1.0, 8)
     edges = np.linspace(0, W, 9).astype(int)
     for i, level in enumerate(levels):
-        chart[8:40, edges[i] + 2:edges[i + 1] - 2] = level
+        chart[8:40, edges[i] + 2 : edges[i + 1] - 2] = level
     in_bars = (rows >= 60) & (rows < 84) & (cols >= 20) & (cols < 140)
     dark = ((cols // 2) % 2 == 0) & in_bars
     chart[dark] = 0.2

@@ -58,8 +58,7 @@ def _gamma_args(v, gamma, v_max):
     v_max = as_positive_scalar(v_max, "v_max")
     v = as_float_array(v, "v")
     if v.size and (v.min() < 0 or v.max() > v_max):
-        raise ValueError(f"v must lie in [0, v_max] = [0, {v_max:g}], "
-                         f"got values in [{v.min():g}, {v.max():g}]")
+        raise ValueError(f"v must lie in [0, v_max] = [0, {v_max:g}], got values in [{v.min():g}, {v.max():g}]")
     return v, gamma, v_max
 
 
@@ -200,7 +199,8 @@ class Sensor:
     def __post_init__(self):
         checked = {
             "quantum_efficiency": as_scalar_in_range(
-                self.quantum_efficiency, "quantum_efficiency", 0.0, 1.0, lo_open=True),
+                self.quantum_efficiency, "quantum_efficiency", 0.0, 1.0, lo_open=True
+            ),
             "fill_factor": as_scalar_in_range(self.fill_factor, "fill_factor", 0.0, 1.0, lo_open=True),
             "bits": as_int_in_range(self.bits, "bits", 1, 16),
         }
@@ -209,8 +209,7 @@ class Sensor:
         for name in ("dark_current", "read_noise"):
             checked[name] = as_positive_scalar(getattr(self, name), name, allow_zero=True)
         max_dn = 2 ** checked["bits"] - 1
-        checked["black_level"] = as_scalar_in_range(
-            self.black_level, "black_level", 0.0, float(max_dn), hi_open=True)
+        checked["black_level"] = as_scalar_in_range(self.black_level, "black_level", 0.0, float(max_dn), hi_open=True)
         # frozen: store the normalized values (plain floats/int) once
         for name, value in checked.items():
             object.__setattr__(self, name, value)
@@ -224,7 +223,7 @@ class Sensor:
     @property
     def max_dn(self) -> int:
         """The largest output value, ``2**bits - 1``."""
-        return 2 ** self.bits - 1
+        return 2**self.bits - 1
 
     @property
     def saturation_dn(self) -> float:
@@ -312,8 +311,9 @@ class Sensor:
             try:
                 out_shape = np.broadcast_shapes(out_shape, tuple(shape))
             except (TypeError, ValueError):
-                raise ValueError(f"shape must be a tuple of ints broadcastable with photon_flux "
-                                 f"{np.shape(flux)}, got {shape!r}") from None
+                raise ValueError(
+                    f"shape must be a tuple of ints broadcastable with photon_flux {np.shape(flux)}, got {shape!r}"
+                ) from None
 
         lam = np.empty(out_shape, np.float32)
         np.multiply(flux, t * self.fill_factor * self.quantum_efficiency, out=lam)
@@ -362,7 +362,7 @@ class Sensor:
         lam = np.asarray(self._mean_electrons(np.asarray(flux, np.float64), t))
         K = self.system_gain
         mu = self.black_level + K * lam
-        sd = K * np.sqrt(lam + self.read_noise ** 2)
+        sd = K * np.sqrt(lam + self.read_noise**2)
         if self.gamma != 1.0:
             return self._gamma_moments(mu, sd)
         lo, hi = 0.0, self.saturation_dn
@@ -380,14 +380,13 @@ class Sensor:
             bf = np.where(np.isfinite(b), b * fb, 0.0)
         inside = Fb - Fa
         mean = lo * Fa + hi * (1 - Fb) + mu * inside + sd * (fa - fb)
-        second = (lo ** 2 * Fa + hi ** 2 * (1 - Fb)
-                  + (mu ** 2 + sd ** 2) * inside + 2 * mu * sd * (fa - fb) + sd ** 2 * (af - bf))
-        var = np.maximum(second - mean ** 2, 0.0)
+        second = lo**2 * Fa + hi**2 * (1 - Fb) + (mu**2 + sd**2) * inside + 2 * mu * sd * (fa - fb) + sd**2 * (af - bf)
+        var = np.maximum(second - mean**2, 0.0)
         # rounding adds a uniform error of variance 1/12 to every unclipped pixel
         var = var + inside / 12.0
         # A fully clipped pixel has zero variance; the Gaussian tails leave
         # ~1e-200 there, which would turn its SNR into a meaningless 1e92.
-        var = np.where(var < 1e-12 * (1.0 + mean ** 2), 0.0, var)
+        var = np.where(var < 1e-12 * (1.0 + mean**2), 0.0, var)
         return mean, var
 
     def _gamma_moments(self, mu, sd):
@@ -412,13 +411,13 @@ class Sensor:
         var = np.empty(mu.shape)
         mu_f, sd_f, k0_f = mu.reshape(-1), sd.reshape(-1), k_lo.reshape(-1)
         mean_f, var_f = mean.reshape(-1), var.reshape(-1)
-        step = max(1, (1 << 21) // width)   # bounds the (pixels, levels) work array
+        step = max(1, (1 << 21) // width)  # bounds the (pixels, levels) work array
         for start in range(0, mu_f.size, step):
             sl = slice(start, start + step)
             k = k0_f[sl, None] + np.arange(width)
             edges = np.concatenate([k - 0.5, k[:, -1:] + 0.5], axis=1)
             F = ndtr((edges - mu_f[sl, None]) / sd_f[sl, None])
-            F = np.where(edges >= sat, 1.0, F)          # nothing is brighter than the full well
+            F = np.where(edges >= sat, 1.0, F)  # nothing is brighter than the full well
             F[:, 0] = np.where(k[:, 0] <= 0, 0.0, F[:, 0])
             F[:, -1] = np.where(k[:, -1] >= top, 1.0, F[:, -1])
             p = np.diff(F, axis=1)
@@ -624,8 +623,7 @@ def photon_transfer_curve(sensor, flux_levels, exposure_time, rng=None, *, shape
     if not isinstance(sensor, Sensor):
         raise ValueError(f"sensor must be a camcourse.sensor.Sensor, got {type(sensor).__name__}")
     if sensor.gamma != 1.0:
-        raise ValueError(f"sensor.gamma must be 1 for a photon transfer curve (linear output), "
-                         f"got {sensor.gamma:g}")
+        raise ValueError(f"sensor.gamma must be 1 for a photon transfer curve (linear output), got {sensor.gamma:g}")
     levels = as_float_array(flux_levels, "flux_levels", ndim=1)
     as_positive(levels, "flux_levels", allow_zero=True)
     if levels.size < 2:
@@ -637,8 +635,9 @@ def photon_transfer_curve(sensor, flux_levels, exposure_time, rng=None, *, shape
     gen = as_rng(rng)
 
     all_levels = np.concatenate([[0.0], levels])
-    frames = sensor.capture(all_levels.reshape(-1, *(1,) * (len(shape) + 1)), t, gen,
-                            shape=(len(all_levels), 2) + shape)
+    frames = sensor.capture(
+        all_levels.reshape(-1, *(1,) * (len(shape) + 1)), t, gen, shape=(len(all_levels), 2) + shape
+    )
     frames = frames.astype(np.float64).reshape(len(all_levels), 2, -1)
     mean = frames.mean(axis=(1, 2))
     diff = frames[:, 0] - frames[:, 1]
@@ -651,12 +650,20 @@ def photon_transfer_curve(sensor, flux_levels, exposure_time, rng=None, *, shape
     saturation = x[np.argmax(variance)]
     in_fit = (levels > 0) & (x > 0) & (x <= 0.7 * saturation)
     if np.count_nonzero(in_fit) < 2:
-        raise ValueError("flux_levels must include at least 2 levels between dark and 70 % of "
-                         f"saturation, got {np.count_nonzero(in_fit)} (levels {levels.tolist()})")
+        raise ValueError(
+            "flux_levels must include at least 2 levels between dark and 70 % of "
+            f"saturation, got {np.count_nonzero(in_fit)} (levels {levels.tolist()})"
+        )
     gain = float(np.dot(x[in_fit], y[in_fit]) / np.dot(x[in_fit], x[in_fit]))
-    return PhotonTransferCurve(flux_levels=levels, mean=mean, variance=variance,
-                               dark_mean=dark_mean, dark_variance=dark_variance,
-                               gain=gain, in_fit=in_fit)
+    return PhotonTransferCurve(
+        flux_levels=levels,
+        mean=mean,
+        variance=variance,
+        dark_mean=dark_mean,
+        dark_variance=dark_variance,
+        gain=gain,
+        in_fit=in_fit,
+    )
 
 
 def integrate_pixels(irradiance, fill_factor, oversample):
@@ -698,12 +705,10 @@ def integrate_pixels(irradiance, fill_factor, oversample):
     o = as_int_in_range(oversample, "oversample", 1, 1 << 16)
     E = as_float_array(irradiance, "irradiance")
     if E.ndim not in (2, 3):
-        raise ValueError(f"irradiance must have shape (H*oversample, W*oversample[, C]), "
-                         f"got {E.shape}")
+        raise ValueError(f"irradiance must have shape (H*oversample, W*oversample[, C]), got {E.shape}")
     Hs, Ws = E.shape[:2]
     if Hs % o or Ws % o or Hs == 0 or Ws == 0:
-        raise ValueError(f"irradiance must have non-empty sides divisible by oversample={o}, "
-                         f"got shape {E.shape}")
+        raise ValueError(f"irradiance must have non-empty sides divisible by oversample={o}, got shape {E.shape}")
     # per-axis weights: overlap of each sample [u, u+1) with the sensitive interval
     side = math.sqrt(ff) * o
     lo, hi = (o - side) / 2.0, (o + side) / 2.0

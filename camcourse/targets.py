@@ -67,6 +67,7 @@ def _lattice(cols: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
 
 # --- the planes a renderer draws ------------------------------------------------------
 
+
 @dataclass(frozen=True, eq=False)
 class TargetPlane:
     """One flat face of a target: a sheet of paper printed with a pattern.
@@ -116,8 +117,10 @@ class TargetPlane:
             raise ValueError(f"u and v must be orthogonal, got u . v = {u @ v:.3g}")
         extent = as_float_array(self.extent, "extent")
         if extent.shape != (4,) or extent[1] <= extent[0] or extent[3] <= extent[2]:
-            raise ValueError(f"extent must be (a_min, a_max, b_min, b_max) with a_min < a_max and "
-                             f"b_min < b_max, got {extent.tolist()}")
+            raise ValueError(
+                f"extent must be (a_min, a_max, b_min, b_max) with a_min < a_max and "
+                f"b_min < b_max, got {extent.tolist()}"
+            )
         for name, arr in (("origin", origin), ("u", u), ("v", v), ("extent", extent)):
             arr = arr.copy()
             arr.setflags(write=False)
@@ -242,15 +245,16 @@ class CirclePlane(TargetPlane):
         set_(self, "spacing", as_positive_scalar(self.spacing, "spacing"))
         set_(self, "radius", as_positive_scalar(self.radius, "radius"))
         if not self.radius < self.spacing / 2:
-            raise ValueError(f"radius must be < spacing / 2 = {self.spacing / 2:g} so that circles do "
-                             f"not touch, got {self.radius:g}")
+            raise ValueError(
+                f"radius must be < spacing / 2 = {self.spacing / 2:g} so that circles do not touch, got {self.radius:g}"
+            )
 
     def is_dark(self, a, b):
         a, b = np.asarray(a), np.asarray(b)
         # Discs are disjoint, so only the nearest grid centre can contain the point.
         i = np.clip(np.round(a / self.spacing), 0, self.grid[0] - 1)
         j = np.clip(np.round(b / self.spacing), 0, self.grid[1] - 1)
-        return (a - i * self.spacing) ** 2 + (b - j * self.spacing) ** 2 <= self.radius ** 2
+        return (a - i * self.spacing) ** 2 + (b - j * self.spacing) ** 2 <= self.radius**2
 
 
 @dataclass(frozen=True, eq=False)
@@ -322,9 +326,14 @@ class Target:
         cols, rows = _grid_size(inner_corners, "inner_corners")
         square = as_positive_scalar(square, "square")
         m = _margin(margin, square)
-        plane = CheckerPlane(origin=(-square, -square, 0.0), u=(1.0, 0, 0), v=(0, 1.0, 0),
-                             extent=(-m, (cols + 1) * square + m, -m, (rows + 1) * square + m),
-                             squares=(cols + 1, rows + 1), square=square)
+        plane = CheckerPlane(
+            origin=(-square, -square, 0.0),
+            u=(1.0, 0, 0),
+            v=(0, 1.0, 0),
+            extent=(-m, (cols + 1) * square + m, -m, (rows + 1) * square + m),
+            squares=(cols + 1, rows + 1),
+            square=square,
+        )
         return cls(checkerboard((cols, rows), square), (plane,), "checkerboard", (cols, rows))
 
     @classmethod
@@ -362,12 +371,22 @@ class Target:
         m = _margin(margin, square)
         n_u, n_v = cols + 1, rows + 1
         # No margin along the fold: the two sheets meet there.
-        floor = CheckerPlane(origin=(0.0, -square, 0.0), u=(1.0, 0, 0), v=(0, 1.0, 0),
-                             extent=(0.0, n_u * square + m, -m, n_v * square + m),
-                             squares=(n_u, n_v), square=square)
-        wall = CheckerPlane(origin=(0.0, -square, -n_u * square), u=(0, 0, 1.0), v=(0, 1.0, 0),
-                            extent=(-m, n_u * square, -m, n_v * square + m),
-                            squares=(n_u, n_v), square=square)
+        floor = CheckerPlane(
+            origin=(0.0, -square, 0.0),
+            u=(1.0, 0, 0),
+            v=(0, 1.0, 0),
+            extent=(0.0, n_u * square + m, -m, n_v * square + m),
+            squares=(n_u, n_v),
+            square=square,
+        )
+        wall = CheckerPlane(
+            origin=(0.0, -square, -n_u * square),
+            u=(0, 0, 1.0),
+            v=(0, 1.0, 0),
+            extent=(-m, n_u * square, -m, n_v * square + m),
+            squares=(n_u, n_v),
+            square=square,
+        )
         return cls(two_plane_target((cols, rows), square), (floor, wall), "two_plane", (cols, rows))
 
     @classmethod
@@ -402,13 +421,20 @@ class Target:
         centres, radius = circle_grid((cols, rows), spacing, radius)
         spacing = float(spacing)
         m = _margin(margin, spacing)
-        plane = CirclePlane(origin=(0.0, 0.0, 0.0), u=(1.0, 0, 0), v=(0, 1.0, 0),
-                            extent=(-m, (cols - 1) * spacing + m, -m, (rows - 1) * spacing + m),
-                            grid=(cols, rows), spacing=spacing, radius=radius)
+        plane = CirclePlane(
+            origin=(0.0, 0.0, 0.0),
+            u=(1.0, 0, 0),
+            v=(0, 1.0, 0),
+            extent=(-m, (cols - 1) * spacing + m, -m, (rows - 1) * spacing + m),
+            grid=(cols, rows),
+            spacing=spacing,
+            radius=radius,
+        )
         return cls(centres, (plane,), "circle_grid", (cols, rows))
 
 
 # --- the contract functions --------------------------------------------------------------
+
 
 def checkerboard(inner_corners=(9, 6), square=1.0):
     """Inner corners of a flat checkerboard, in OpenCV's order (§2.2, Setup).
@@ -526,7 +552,6 @@ def circle_grid(grid=(7, 5), spacing=1.0, radius=0.3):
     spacing = as_positive_scalar(spacing, "spacing")
     radius = as_positive_scalar(radius, "radius")
     if not radius < spacing / 2:
-        raise ValueError(f"radius must be < spacing / 2 = {spacing / 2:g} so that circles do not "
-                         f"touch, got {radius:g}")
+        raise ValueError(f"radius must be < spacing / 2 = {spacing / 2:g} so that circles do not touch, got {radius:g}")
     col, row = _lattice(cols, rows)
     return np.stack([col * spacing, row * spacing, np.zeros_like(col)], axis=-1), radius

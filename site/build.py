@@ -32,13 +32,29 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 #: Modules with an API page, in the order of the notes; missing ones are skipped.
-API_MODULES = ("optics", "distortion", "rotation", "camera", "calibration", "targets", "imaging", "features",
-               "sensor", "color", "lab", "calibio", "figures", "widgets", "grading")
+API_MODULES = (
+    "optics",
+    "distortion",
+    "rotation",
+    "camera",
+    "calibration",
+    "targets",
+    "imaging",
+    "features",
+    "sensor",
+    "color",
+    "lab",
+    "calibio",
+    "figures",
+    "widgets",
+    "grading",
+)
 WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
 WIDGET_STATE = "application/vnd.jupyter.widget-state+json"
 
 
 # ---------------------------------------------------------------- explorers as still pictures
+
 
 def _children(state: dict) -> list[str]:
     """Model ids a widget's state refers to, in order (children first, as they are shown)."""
@@ -48,7 +64,7 @@ def _children(state: dict) -> list[str]:
             continue
         for item in value if isinstance(value, list) else [value]:
             if isinstance(item, str) and item.startswith("IPY_MODEL_"):
-                ids.append(item[len("IPY_MODEL_"):])
+                ids.append(item[len("IPY_MODEL_") :])
     return ids
 
 
@@ -122,6 +138,7 @@ def staticize_widgets(nb: dict) -> int:
 
 # ---------------------------------------------------------------- generated pages
 
+
 def _notebook_title(path: Path) -> str:
     nb = json.loads(path.read_text(encoding="utf-8"))
     for cell in nb["cells"]:
@@ -139,22 +156,35 @@ def course_map(src: Path) -> str:
     points: dict[str, dict[str, float]] = defaultdict(lambda: defaultdict(float))
     for q in list(registry.QUESTIONS.values()) + list(getattr(registry, "WRITTEN", {}).values()):
         points[getattr(q, "lecture", "") or ""][q.exercise] += q.points
-    lines = ["# Exercises and points", "",
-             "Each lecture is a notebook; its exercises, with their points from the grading registry, are "
-             "graded on hidden inputs (see below).",
-             "", "| lecture | exercises (points) |", "|---|---|"]
+    lines = [
+        "# Exercises and points",
+        "",
+        "Each lecture is a notebook; its exercises, with their points from the grading registry, are "
+        "graded on hidden inputs (see below).",
+        "",
+        "| lecture | exercises (points) |",
+        "|---|---|",
+    ]
     for path in sorted((src / "notebooks").glob("*.ipynb")):
         number = path.stem.split("-", 1)[0]
-        ex = ", ".join(f"[{e}](exercises/{e}.ipynb) ({p:g})" for e, p in sorted(points.get(number, {}).items())
-                       if (src / "exercises" / f"{e}.ipynb").is_file())
+        ex = ", ".join(
+            f"[{e}](exercises/{e}.ipynb) ({p:g})"
+            for e, p in sorted(points.get(number, {}).items())
+            if (src / "exercises" / f"{e}.ipynb").is_file()
+        )
         lines.append(f"| [{html.escape(_notebook_title(path))}](notebooks/{path.name}) | {ex or '-'} |")
     total = sum(p for by_ex in points.values() for p in by_ex.values())
-    lines += ["", f"Total: {total:g} points over {len(registry.EXERCISES)} exercises.", "",
-              "## How the exercises are graded", "",
-              "The `camcourse` library implements every equation of the notes and is public. In an exercise "
-              "you write each function yourself; `check(...)` runs the public checks at once. Your grade comes "
-              "from hidden checks on inputs drawn afresh for each grading run, in an isolated kernel that "
-              "cannot import `camcourse`; answers that copy library code are flagged for review."]
+    lines += [
+        "",
+        f"Total: {total:g} points over {len(registry.EXERCISES)} exercises.",
+        "",
+        "## How the exercises are graded",
+        "",
+        "The `camcourse` library implements every equation of the notes and is public. In an exercise "
+        "you write each function yourself; `check(...)` runs the public checks at once. Your grade comes "
+        "from hidden checks on inputs drawn afresh for each grading run, in an isolated kernel that "
+        "cannot import `camcourse`; answers that copy library code are flagged for review.",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -166,8 +196,15 @@ def gallery(src: Path) -> str:
         if not png.is_file():
             continue
         caption = (func.__doc__ or name).strip().splitlines()[0].rstrip(".")
-        lines += [f"```{{figure}} figures/{png.name}", f":alt: {caption}", ":class: figure-gallery", "",
-                  f"{caption} (`{name}`).", "```", ""]
+        lines += [
+            f"```{{figure}} figures/{png.name}",
+            f":alt: {caption}",
+            ":class: figure-gallery",
+            "",
+            f"{caption} (`{name}`).",
+            "```",
+            "",
+        ]
     return "\n".join(lines)
 
 
@@ -185,18 +222,28 @@ def api_pages(src: Path) -> list[str]:
         options = "   :members:\n" + ("   :imported-members:\n" if hasattr(module, "__all__") else "")
         doc = (module.__doc__ or "").strip().splitlines()
         title = f"``{name}``"
-        (api / f"{name}.rst").write_text(f"{title}\n{'=' * len(title)}\n\n.. automodule:: {name}\n{options}",
-                                         encoding="utf-8")
+        (api / f"{name}.rst").write_text(
+            f"{title}\n{'=' * len(title)}\n\n.. automodule:: {name}\n{options}", encoding="utf-8"
+        )
         del doc
-    index = ["API reference", "=============", "",
-             "Every public function and class of the library, with its numpydoc docstring: the notes' equation "
-             "or section, the shapes, the units and a runnable example.", "", ".. toctree::", "   :maxdepth: 1", ""]
+    index = [
+        "API reference",
+        "=============",
+        "",
+        "Every public function and class of the library, with its numpydoc docstring: the notes' equation "
+        "or section, the shapes, the units and a runnable example.",
+        "",
+        ".. toctree::",
+        "   :maxdepth: 1",
+        "",
+    ]
     index += [f"   {name}" for name in names]
     (api / "index.rst").write_text("\n".join(index) + "\n", encoding="utf-8")
     return names
 
 
 # ---------------------------------------------------------------- the build
+
 
 def stage(src: Path) -> dict:
     """Write the site's sources into ``src``; what was staged."""
@@ -235,8 +282,13 @@ def build(out: Path, src: Path | None = None, quiet: bool = True) -> dict:
     status = build_main((["-q"] if quiet else []) + args)
     if status:
         raise SystemExit(f"sphinx-build failed with status {status}")
-    pages = [p for p in out.rglob("*.html") if p.name not in ("genindex.html", "search.html", "py-modindex.html")
-             and "_static" not in p.parts and "_sources" not in p.parts]
+    pages = [
+        p
+        for p in out.rglob("*.html")
+        if p.name not in ("genindex.html", "search.html", "py-modindex.html")
+        and "_static" not in p.parts
+        and "_sources" not in p.parts
+    ]
     info.update(pages=len(pages), seconds=time.perf_counter() - start, out=str(out))
     return info
 
@@ -247,8 +299,10 @@ def main(argv=None) -> int:
     parser.add_argument("-v", "--verbose", action="store_true", help="show Sphinx's progress")
     args = parser.parse_args(argv)
     info = build(Path(args.output), quiet=not args.verbose)
-    print(f"site: {info['pages']} pages ({len(info['modules'])} API modules, {info['widgets']} explorers as "
-          f"still pictures) in {info['seconds']:.0f} s -> {info['out']}/index.html")
+    print(
+        f"site: {info['pages']} pages ({len(info['modules'])} API modules, {info['widgets']} explorers as "
+        f"still pictures) in {info['seconds']:.0f} s -> {info['out']}/index.html"
+    )
     return 0
 
 

@@ -29,9 +29,17 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--no-first-run", "--disable-sync", "--disable-quic",
-                 "--disable-dev-shm-usage"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    "--disable-sync",
+    "--disable-quic",
+    "--disable-dev-shm-usage",
+]
 VIEWPORT = {"width": 1280, "height": 1400}
 
 
@@ -54,8 +62,9 @@ def clean_notebook(nb: dict) -> dict:
 
 def code_notebook(sources: list[str]) -> dict:
     """A notebook of code cells with the given sources (nbformat 4)."""
-    cells = [{"cell_type": "code", "metadata": {}, "source": s, "outputs": [], "execution_count": None}
-             for s in sources]
+    cells = [
+        {"cell_type": "code", "metadata": {}, "source": s, "outputs": [], "execution_count": None} for s in sources
+    ]
     return {"nbformat": 4, "nbformat_minor": 5, "metadata": {}, "cells": cells}
 
 
@@ -80,18 +89,27 @@ class Lab:
             (self.root / name).write_text(json.dumps(clean_notebook(nb)))
         settings = self.tmp / "settings"
         for plugin, value in {
-            "@jupyterlab/apputils-extension/notification.jupyterlab-settings": {"fetchNews": "false",
-                                                                               "checkForUpdates": False},
+            "@jupyterlab/apputils-extension/notification.jupyterlab-settings": {
+                "fetchNews": "false",
+                "checkForUpdates": False,
+            },
             "@jupyterlab/notebook-extension/tracker.jupyterlab-settings": {"windowingMode": "none"},
         }.items():
             path = settings / plugin
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(value))
         env = dict(os.environ)
-        for var, sub in [("JUPYTER_CONFIG_DIR", "config"), ("JUPYTER_RUNTIME_DIR", "runtime"),
-                         ("JUPYTERLAB_SETTINGS_DIR", "settings"), ("JUPYTERLAB_WORKSPACES_DIR", "workspaces"),
-                         ("IPYTHONDIR", "ipython"), ("MPLCONFIGDIR", "mpl"), ("XDG_CONFIG_HOME", "xdg-config"),
-                         ("XDG_CACHE_HOME", "xdg-cache"), ("JUPYTER_DATA_DIR", "data")]:
+        for var, sub in [
+            ("JUPYTER_CONFIG_DIR", "config"),
+            ("JUPYTER_RUNTIME_DIR", "runtime"),
+            ("JUPYTERLAB_SETTINGS_DIR", "settings"),
+            ("JUPYTERLAB_WORKSPACES_DIR", "workspaces"),
+            ("IPYTHONDIR", "ipython"),
+            ("MPLCONFIGDIR", "mpl"),
+            ("XDG_CONFIG_HOME", "xdg-config"),
+            ("XDG_CACHE_HOME", "xdg-cache"),
+            ("JUPYTER_DATA_DIR", "data"),
+        ]:
             (self.tmp / sub).mkdir(exist_ok=True)
             env[var] = str(self.tmp / sub)
         env.pop("MPLBACKEND", None)  # each notebook picks its own backend
@@ -104,15 +122,27 @@ class Lab:
     def __enter__(self):
         port, self.token = _free_port(), secrets.token_hex(16)
         (self.tmp / "notary").mkdir(exist_ok=True)
-        cmd = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ip=127.0.0.1", f"--port={port}",
-               "--port-retries=0", f"--IdentityProvider.token={self.token}", f"--ServerApp.root_dir={self.root}",
-               "--LabApp.expose_app_in_browser=True", "--LabApp.news_url=None",
-               "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
-               "--ServerApp.terminals_enabled=False", f"--NotebookNotary.data_dir={self.tmp / 'notary'}",
-               "--allow-root"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "jupyterlab",
+            "--no-browser",
+            "--ip=127.0.0.1",
+            f"--port={port}",
+            "--port-retries=0",
+            f"--IdentityProvider.token={self.token}",
+            f"--ServerApp.root_dir={self.root}",
+            "--LabApp.expose_app_in_browser=True",
+            "--LabApp.news_url=None",
+            "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
+            "--ServerApp.terminals_enabled=False",
+            f"--NotebookNotary.data_dir={self.tmp / 'notary'}",
+            "--allow-root",
+        ]
         self._log = open(self.tmp / "server.log", "w")
-        self.server = subprocess.Popen(cmd, env=self.env, stdout=self._log, stderr=subprocess.STDOUT,
-                                       start_new_session=True)
+        self.server = subprocess.Popen(
+            cmd, env=self.env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
+        )
         self.base = f"http://127.0.0.1:{port}"
         deadline = time.monotonic() + 60
         while True:
@@ -135,8 +165,9 @@ class Lab:
 
     def launch(self, playwright):
         """Headless Chromium with its profile and caches in the temporary directory."""
-        return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS,
-                                          env={**self.env, "HOME": str(self.tmp)})
+        return playwright.chromium.launch(
+            executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS, env={**self.env, "HOME": str(self.tmp)}
+        )
 
     def __exit__(self, *exc):
         if self.server is None:
@@ -344,9 +375,12 @@ def drag(page, cell: int, dx: float, steps: int = 20, interval_s: float = 0.016,
     new = pics[n0:]
     if not new or not moves:
         return {"events": len(moves), "pictures": len(new), "last_ms": None}
-    return {"events": len(moves), "pictures": len([p for p in new if p["t"] >= moves[0]]),
-            "after_release": len([p for p in new if p["tm"] >= moves[-1]]),
-            "last_ms": new[-1]["t"] - moves[-1]}
+    return {
+        "events": len(moves),
+        "pictures": len([p for p in new if p["t"] >= moves[0]]),
+        "after_release": len([p for p in new if p["tm"] >= moves[-1]]),
+        "last_ms": new[-1]["t"] - moves[-1],
+    }
 
 
 KERNEL_RUN = """async (code) => {

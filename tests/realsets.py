@@ -46,7 +46,7 @@ def stress(u8, kind):
     elif kind == "gradient":
         x = x * (0.25 + 0.75 * xx / W)
     elif kind == "gamma":
-        x = x ** 0.5
+        x = x**0.5
     elif kind != "none":
         raise ValueError(f"kind must be 'none' or one of the stresses, got {kind!r}")
     return np.round(np.clip(x, 0, 1) * 255).astype(np.uint8)

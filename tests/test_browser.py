@@ -20,19 +20,22 @@ import json
 import time
 from pathlib import Path
 
+import browser_lab
 import numpy as np
 import pytest
-
-import browser_lab
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOK = REPO / "notebooks" / "02-lens-distortion.ipynb"
 ARTIFACTS = REPO / "test-artifacts"
 
 playwright_sync = pytest.importorskip("playwright.sync_api")
-pytestmark = [pytest.mark.browser, pytest.mark.slow,
-              pytest.mark.skipif(not Path(browser_lab.CHROMIUM).exists(),
-                                 reason="chromium is not installed (apt-get install chromium)")]
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not Path(browser_lab.CHROMIUM).exists(), reason="chromium is not installed (apt-get install chromium)"
+    ),
+]
 
 
 def _stable_screenshot(locator, mask, tries=20):
@@ -68,8 +71,10 @@ def _serious(console_errors):
 def test_distortion_explorer_in_jupyterlab(tmp_path):
     ARTIFACTS.mkdir(exist_ok=True)
     console_errors = []
-    with browser_lab.Lab(tmp_path, {NOTEBOOK.name: json.loads(NOTEBOOK.read_text())}) as lab, \
-            playwright_sync.sync_playwright() as p:
+    with (
+        browser_lab.Lab(tmp_path, {NOTEBOOK.name: json.loads(NOTEBOOK.read_text())}) as lab,
+        playwright_sync.sync_playwright() as p,
+    ):
         browser = lab.launch(p)
         try:
             page = browser.new_page(viewport=browser_lab.VIEWPORT)
@@ -129,8 +134,9 @@ def test_drag_ends_on_the_picture_of_the_final_value(tmp_path, backend):
     """A burst of slider events: pictures arrive, the last is the final value's, at most 2 follow the release."""
     from PIL import Image
 
-    nb = browser_lab.code_notebook([f"%matplotlib {backend}\nfrom camcourse import widgets",
-                                    "ex = widgets.DistortionExplorer()\nex.widget"])
+    nb = browser_lab.code_notebook(
+        [f"%matplotlib {backend}\nfrom camcourse import widgets", "ex = widgets.DistortionExplorer()\nex.widget"]
+    )
     console_errors = []
     with browser_lab.Lab(tmp_path, {"drag.ipynb": nb}) as lab, playwright_sync.sync_playwright() as p:
         browser = lab.launch(p)

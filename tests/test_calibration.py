@@ -64,7 +64,7 @@ def corner_camera(k=(-0.2, 0.05), centre=(30.0, 25.0, 22.0), roll=0.1):
     return Camera(rotvec=matrix_to_rotvec(R), t=c, pi=[320.0, 240.0], s=[800.0, 790.0], k=k)
 
 
-W3 = three_plane_target()          # 432 points, the issue's 3-plane target
+W3 = three_plane_target()  # 432 points, the issue's 3-plane target
 TRUTH = corner_camera()
 
 
@@ -102,6 +102,7 @@ def rotation_angle_between(ra, rb):
 # The projection Jacobian (the derivative of Rodrigues' formula: test_rotation.py)
 # --------------------------------------------------------------------------
 
+
 def _fd_projection(camera, W, h_rel=1e-7):
     p = camera.to_vector()
     cols = []
@@ -113,17 +114,21 @@ def _fd_projection(camera, W, h_rel=1e-7):
     return np.stack(cols, axis=-1)
 
 
-@pytest.mark.parametrize("camera", [
-    TRUTH,
-    corner_camera(k=(0.3, -0.4), roll=2.0),
-    Camera(rotvec=[0.0, 0.0, 0.0], t=[6.0, 6.0, -30.0], pi=[300, 200], s=[700, 720], k=[-0.1, 0.02]),
-    Camera(rotvec=[1e-7, -2e-7, 5e-8], t=[6.0, 6.0, -30.0], pi=[300, 200], s=[700, 720], k=[0.1, 0.0]),
-], ids=["truth", "strong-k", "identity-rotation", "tiny-rotation"])
+@pytest.mark.parametrize(
+    "camera",
+    [
+        TRUTH,
+        corner_camera(k=(0.3, -0.4), roll=2.0),
+        Camera(rotvec=[0.0, 0.0, 0.0], t=[6.0, 6.0, -30.0], pi=[300, 200], s=[700, 720], k=[-0.1, 0.02]),
+        Camera(rotvec=[1e-7, -2e-7, 5e-8], t=[6.0, 6.0, -30.0], pi=[300, 200], s=[700, 720], k=[0.1, 0.0]),
+    ],
+    ids=["truth", "strong-k", "identity-rotation", "tiny-rotation"],
+)
 def test_projection_jacobian_matches_finite_differences(camera):
     J = projection_jacobian(camera, W3)
     assert J.shape == (432, 2, 12)
     Jn = _fd_projection(camera, W3)
-    scale = np.abs(Jn).max(axis=(0, 1))         # per-parameter column scale
+    scale = np.abs(Jn).max(axis=(0, 1))  # per-parameter column scale
     err = np.abs(J - Jn).max(axis=(0, 1)) / scale
     assert err.max() < 1e-6, f"relative column errors {err}"
 
@@ -171,7 +176,7 @@ def test_dlt_matrix_structure_and_true_q_in_null_space():
     np.testing.assert_array_equal(Q[15], np.r_[np.zeros(4), w, -xi0[7, 1] * w])
     q = q_of(cam0)
     assert np.abs(Q @ q).max() < 1e-9 * np.abs(Q).max() * np.abs(q).max()
-    assert not np.allclose(dlt_matrix(W3, xi) @ q, 0, atol=1e-3)   # distortion breaks linearity
+    assert not np.allclose(dlt_matrix(W3, xi) @ q, 0, atol=1e-3)  # distortion breaks linearity
 
 
 def test_unpack_q_recovers_camera_any_scale_and_sign():
@@ -184,7 +189,7 @@ def test_unpack_q_recovers_camera_any_scale_and_sign():
 def test_unpack_q_negative_determinant_branch():
     q = q_of(dataclasses.replace(TRUTH, k=(0.0, 0.0)))
     R_first, *_ = _unpack(-q)
-    assert np.linalg.det(R_first) < 0          # -q really goes through the retry
+    assert np.linalg.det(R_first) < 0  # -q really goes through the retry
     np.testing.assert_allclose(unpack_q(-q).to_vector(), unpack_q(q).to_vector(), atol=1e-12)
 
 
@@ -210,11 +215,17 @@ def test_linear_calibration_noise_free_recovers_camera():
 
 
 @settings(max_examples=25, deadline=None)
-@given(az=st.floats(0.3, 1.27), el=st.floats(0.3, 1.2), dist=st.floats(35, 80), roll=st.floats(-3, 3),
-       f=st.floats(500, 2000), aspect=st.floats(0.9, 1.1), px=st.floats(-50, 50))
+@given(
+    az=st.floats(0.3, 1.27),
+    el=st.floats(0.3, 1.2),
+    dist=st.floats(35, 80),
+    roll=st.floats(-3, 3),
+    f=st.floats(500, 2000),
+    aspect=st.floats(0.9, 1.1),
+    px=st.floats(-50, 50),
+)
 def test_linear_calibration_property(az, el, dist, roll, f, aspect, px):
-    centre = np.array([6.0, 6.0, 6.0]) + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az),
-                                                          np.sin(el)])
+    centre = np.array([6.0, 6.0, 6.0]) + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     R = look_at(centre, [6.0, 6.0, 6.0], roll)
     truth = Camera(rotvec=matrix_to_rotvec(R), t=centre, pi=[320 + px, 240 - px], s=[f, f * aspect])
     est = linear_calibration(W3, truth.project(W3))
@@ -224,9 +235,11 @@ def test_linear_calibration_property(az, el, dist, roll, f, aspect, px):
 
 def test_linear_calibration_degenerate_inputs():
     xi = TRUTH.project(W3)
-    plane = W3[:144]                               # the z = 0 face only
-    with pytest.raises(DegenerateConfigurationError, match="the world points are coplanar; a single-view "
-                                                           "calibration needs a non-coplanar target"):
+    plane = W3[:144]  # the z = 0 face only
+    with pytest.raises(
+        DegenerateConfigurationError,
+        match="the world points are coplanar; a single-view calibration needs a non-coplanar target",
+    ):
         linear_calibration(plane, xi[:144])
     with pytest.raises(DegenerateConfigurationError, match="at least 6 points.*got 5"):
         linear_calibration(W3[[0, 150, 300, 20, 170]], xi[[0, 150, 300, 20, 170]])
@@ -243,7 +256,7 @@ def test_linear_calibration_degenerate_inputs():
 def test_linear_calibration_wrong_correspondences_point_behind():
     cam = dataclasses.replace(TRUTH, k=(0.0, 0.0))
     xi = cam.project(W3)
-    mirrored = np.c_[640 - xi[:, 0], xi[:, 1]]     # a left-handed "camera": no real camera fits
+    mirrored = np.c_[640 - xi[:, 0], xi[:, 1]]  # a left-handed "camera": no real camera fits
     with pytest.raises(DegenerateConfigurationError, match="behind the camera|not consistent"):
         linear_calibration(W3, mirrored)
 
@@ -287,8 +300,8 @@ def test_calibrate_result_consistency():
     xi = TRUTH.project(W3) + rng.normal(0, 0.3, (432, 2))
     res = calibrate(W3, xi)
     np.testing.assert_allclose(res.residuals, res.camera.project(W3) - xi, atol=1e-9)
-    assert np.isclose(res.rms ** 2, reprojection_error(res.camera, W3, xi), rtol=1e-12)
-    assert np.isclose(res.cost_history[-1], res.rms ** 2, rtol=1e-12)
+    assert np.isclose(res.rms**2, reprojection_error(res.camera, W3, xi), rtol=1e-12)
+    assert np.isclose(res.cost_history[-1], res.rms**2, rtol=1e-12)
     assert np.all(np.diff(res.cost_history) <= 0)
     assert res.iterations >= len(res.cost_history) - 1
     assert res.covariance.shape == (12, 12) and res.std.shape == (12,)
@@ -296,10 +309,10 @@ def test_calibrate_result_consistency():
     assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
     np.testing.assert_allclose(res.std, np.sqrt(np.diag(res.covariance)))
     # sigma^2 = sum of squares / (2N - 12) estimates the noise variance 0.09.
-    assert abs(np.sum(res.residuals ** 2) / (864 - 12) - 0.09) < 0.015
+    assert abs(np.sum(res.residuals**2) / (864 - 12) - 0.09) < 0.015
     z = (res.camera.to_vector() - TRUTH.to_vector()) / res.std
     assert np.all(np.abs(z) < 4.5), z
-    with pytest.raises(ValueError):                 # results are read-only
+    with pytest.raises(ValueError):  # results are read-only
         res.residuals[0, 0] = 1.0
 
 
@@ -346,7 +359,7 @@ def test_calibrate_errors():
         calibrate(W3, xi, ftol=-1.0)
     with pytest.raises(DegenerateConfigurationError, match="coplanar"):
         calibrate(W3[:144], xi[:144])
-    with pytest.raises(DegenerateConfigurationError, match="coplanar"):     # even from the truth
+    with pytest.raises(DegenerateConfigurationError, match="coplanar"):  # even from the truth
         calibrate(W3[:144], xi[:144], initial=TRUTH)
     with pytest.raises(DegenerateConfigurationError, match="at least 6 points"):
         calibrate(W3[:5], xi[:5])
@@ -366,7 +379,7 @@ def test_calibrate_non_convergence_raises_or_flags():
 def test_reprojection_error_closed_form():
     cam = Camera(rotvec=[0, 0, 0], t=[0, 0, -10.0], pi=[320, 240], s=[800, 800])
     W = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
-    xi = np.array([[320.0, 240.0], [400 + 3, 240 - 4], [320, 320 + 1]])   # errors 0, 5, 1 px
+    xi = np.array([[320.0, 240.0], [400 + 3, 240 - 4], [320, 320 + 1]])  # errors 0, 5, 1 px
     assert reprojection_error(cam, W, xi) == pytest.approx((0 + 25 + 1) / 3)
     with pytest.raises(ValueError, match="camera must be a camcourse.camera.Camera"):
         reprojection_error("cam", W, xi)
@@ -392,7 +405,7 @@ def test_monte_carlo_std_matches_prediction():
     ratio = est.std(axis=0, ddof=1) / pred.mean(axis=0)
     assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
     bias = (est.mean(axis=0) - TRUTH.to_vector()) / pred.mean(axis=0)
-    assert np.all(np.abs(bias) < 0.35), bias      # unbiased to within 5 standard errors
+    assert np.all(np.abs(bias) < 0.35), bias  # unbiased to within 5 standard errors
 
 
 @pytest.mark.cv2
@@ -405,8 +418,9 @@ def test_calibrate_agrees_with_opencv_single_3d_view():
     K0 = linear_calibration(W3, xi).K
     flags = cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-15)
-    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera([W3], [xi.reshape(-1, 1, 2)], (640, 480), K0.copy(),
-                                                     np.zeros(5), flags=flags, criteria=crit)
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [W3], [xi.reshape(-1, 1, 2)], (640, 480), K0.copy(), np.zeros(5), flags=flags, criteria=crit
+    )
     theirs = Camera.from_opencv(K, dist, rvecs[0], tvecs[0])
     assert ours.rms <= rms + 1e-9
     assert abs(ours.rms - rms) < 1e-6
@@ -449,14 +463,16 @@ def test_calibrate_views_noisy_vs_truth_and_opencv():
 
     flags = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-15)
-    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera([W] * 20, [x.reshape(-1, 1, 2) for x in xis], (640, 480),
-                                                     None, None, flags=flags, criteria=crit)
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [W] * 20, [x.reshape(-1, 1, 2) for x in xis], (640, 480), None, None, flags=flags, criteria=crit
+    )
     theirs = np.r_[K[0, 2], K[1, 2], K[0, 0], K[1, 1], dist.ravel()[:2]]
     assert res.rms <= rms + 1e-9
     assert np.abs((est - theirs) / res.std).max() < 1e-3
     # OpenCV's own uncertainty (stdDeviationsIntrinsics) for fx, fy, cx, cy, k1, k2.
-    out = cv2.calibrateCameraExtended([W] * 20, [x.reshape(-1, 1, 2) for x in xis], (640, 480), None, None,
-                                      flags=flags, criteria=crit)
+    out = cv2.calibrateCameraExtended(
+        [W] * 20, [x.reshape(-1, 1, 2) for x in xis], (640, 480), None, None, flags=flags, criteria=crit
+    )
     sd = out[5].ravel()
     np.testing.assert_allclose(res.std, [sd[2], sd[3], sd[0], sd[1], sd[4], sd[5]], rtol=0.02)
 
@@ -496,8 +512,7 @@ def test_calibrate_views_degenerate_and_bad_input():
     with pytest.raises(DegenerateConfigurationError, match="one view of a planar target cannot determine"):
         calibrate_views(W, xis[:1])
     # Pure translations of the camera: all target planes parallel to each other.
-    par = [dataclasses.replace(cams[0], t=cams[0].t + d, k=(0, 0))
-           for d in ([0, 0, 0], [1, 0, 0.5], [-1, 1, -0.5])]
+    par = [dataclasses.replace(cams[0], t=cams[0].t + d, k=(0, 0)) for d in ([0, 0, 0], [1, 0, 0.5], [-1, 1, -0.5])]
     with pytest.raises(DegenerateConfigurationError, match="parallel"):
         calibrate_views(W, [c.project(W) for c in par], distortion=False)
     with pytest.raises(ValueError, match="same number of views, got 2 and 3"):
@@ -553,10 +568,10 @@ def test_zhang_real_data_matches_published_result(data_dir):
     np.testing.assert_allclose(res.s, [alpha, beta], atol=max(1.0, 1.2 * res.std[2:4].max()))
     np.testing.assert_allclose(res.pi, [u0, v0], atol=max(0.5, 1.2 * res.std[:2].max()))
     assert abs(res.k[0] - k1) < 0.002 and abs(res.k[1] - k2) < 0.01
-    assert abs(res.rms - 0.336) < 0.005          # SOURCES.md: Zhang's parameters reproject with 0.336 px
-    for v, cam in enumerate(res.cameras):       # his extrinsics: R then t for each view
-        Rz = vals[7 + 12 * v: 7 + 12 * v + 9].reshape(3, 3)
-        tz = vals[7 + 12 * v + 9: 7 + 12 * v + 12]
+    assert abs(res.rms - 0.336) < 0.005  # SOURCES.md: Zhang's parameters reproject with 0.336 px
+    for v, cam in enumerate(res.cameras):  # his extrinsics: R then t for each view
+        Rz = vals[7 + 12 * v : 7 + 12 * v + 9].reshape(3, 3)
+        tz = vals[7 + 12 * v + 9 : 7 + 12 * v + 12]
         assert np.degrees(rotation_angle_between(cam.rotvec, matrix_to_rotvec(nearest_rotation(Rz)))) < 0.1
         np.testing.assert_allclose(-cam.R @ cam.t, tz, atol=0.02 * np.linalg.norm(tz))
 
@@ -570,8 +585,9 @@ def test_zhang_real_data_matches_opencv(data_dir):
     res = calibrate_views(W, xis)
     flags = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-15)
-    rms, K, dist, _, _ = cv2.calibrateCamera([W] * 5, [x.reshape(-1, 1, 2) for x in xis], (640, 480),
-                                             None, None, flags=flags, criteria=crit)
+    rms, K, dist, _, _ = cv2.calibrateCamera(
+        [W] * 5, [x.reshape(-1, 1, 2) for x in xis], (640, 480), None, None, flags=flags, criteria=crit
+    )
     assert res.rms <= rms + 1e-9
     theirs = np.r_[K[0, 2], K[1, 2], K[0, 0], K[1, 1], dist.ravel()[:2]]
     diff = (np.r_[res.pi, res.s, res.k] - theirs) / res.std
@@ -588,9 +604,9 @@ def test_heikkila_real_3d_target_matches_opencv(data_dir):
     ours = calibrate(W, xi)
     flags = cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-15)
-    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera([W], [xi.reshape(-1, 1, 2)], (768, 576),
-                                                     linear_calibration(W, xi).K, np.zeros(5),
-                                                     flags=flags, criteria=crit)
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [W], [xi.reshape(-1, 1, 2)], (768, 576), linear_calibration(W, xi).K, np.zeros(5), flags=flags, criteria=crit
+    )
     theirs = Camera.from_opencv(K, dist, rvecs[0], tvecs[0])
     assert ours.rms <= rms + 1e-9
     assert np.abs((ours.camera.to_vector() - theirs.to_vector()) / ours.std).max() < 1e-3
@@ -603,7 +619,7 @@ def test_heikkila_real_3d_target_matches_opencv(data_dir):
 
 def test_calibrate_on_two_plane_target_from_targets_module():
     W = targets.two_plane_target((9, 6), square=1.0)
-    centre = np.array([14.0, 2.5, -14.0])             # inside the fold: x > 0, z < 0
+    centre = np.array([14.0, 2.5, -14.0])  # inside the fold: x > 0, z < 0
     R = look_at(centre, [4.0, 2.5, -4.0], roll=0.05)
     truth = Camera(rotvec=matrix_to_rotvec(R), t=centre, pi=[330, 250], s=[900, 905], k=[-0.15, 0.1])
     rng = np.random.default_rng(12)
@@ -619,8 +635,7 @@ def test_end_to_end_photographs_to_intrinsics():
     rng = np.random.default_rng(1)
     cams, xis = [], []
     for centre in [(1, 0, -11), (8, 1, -10), (4, 7, -10), (-1, 5, -10), (7, 6, -11)]:
-        cam = imaging.look_at(centre, [4, 2.5, 0], up=(0.2, -1, 0), pi=(318, 243), s=(620, 615),
-                              k=(-0.2, 0.05))
+        cam = imaging.look_at(centre, [4, 2.5, 0], up=(0.2, -1, 0), pi=(318, 243), s=(620, 615), k=(-0.2, 0.05))
         img = imaging.render_checkerboard(cam, (9, 6), 1.0, (640, 480), supersample=2)
         xis.append(features.find_checkerboard_corners(img + rng.normal(0, 0.02, img.shape), (9, 6)))
         cams.append(cam)
@@ -647,10 +662,11 @@ def test_cramer_rao_bound_matches_the_fitted_covariance_and_finite_differences()
     for m in range(12):
         dp = np.zeros(12)
         dp[m] = h * max(1.0, abs(p0[m]))
-        cols.append((Camera.from_vector(p0 + dp).project(W3) - Camera.from_vector(p0 - dp).project(W3)).ravel()
-                    / (2 * dp[m]))
+        cols.append(
+            (Camera.from_vector(p0 + dp).project(W3) - Camera.from_vector(p0 - dp).project(W3)).ravel() / (2 * dp[m])
+        )
     J = np.array(cols).T
-    fd = sigma ** 2 * np.linalg.inv(J.T @ J)
+    fd = sigma**2 * np.linalg.inv(J.T @ J)
     assert np.allclose(np.sqrt(np.diag(crb)), np.sqrt(np.diag(fd)), rtol=1e-4)
     # A fit on noisy data predicts (from its residuals) nearly the same spread.
     rng = np.random.default_rng(5)
@@ -681,8 +697,8 @@ def test_unpack_q_can_return_the_raw_matrix_before_orthogonalization():
     noisy = q + np.random.default_rng(0).normal(0, 1e-4 * np.abs(q).max(), 12)
     est, R_raw = unpack_q(noisy, return_raw=True)
     sv = np.linalg.svd(R_raw, compute_uv=False)
-    assert not np.allclose(sv, 1.0, atol=1e-9)           # noisy: not a rotation
-    assert np.allclose(sv, 1.0, atol=0.05)               # but close to one
+    assert not np.allclose(sv, 1.0, atol=1e-9)  # noisy: not a rotation
+    assert np.allclose(sv, 1.0, atol=0.05)  # but close to one
     assert np.allclose(est.R, nearest_rotation(R_raw))
 
 
@@ -699,7 +715,7 @@ def test_cramer_rao_bound_checks_sigma_shape_and_the_distortion_flag():
     with pytest.raises(ValueError, match=r"^sigma must be a scalar, got shape \(2,\)"):
         cramer_rao_bound(TRUTH, W3, np.array([1.0, 2.0]))
     with pytest.raises(ValueError, match=r"^distortion must be True or False, got 'no'"):
-        cramer_rao_bound(TRUTH, W3, 1.0, distortion="no")     # a non-empty string is truthy
+        cramer_rao_bound(TRUTH, W3, 1.0, distortion="no")  # a non-empty string is truthy
 
 
 # --------------------------------------------------------------------------
@@ -740,15 +756,21 @@ def test_calibrate_views_opencv5_matches_cv2_calibrate_camera():
     assert res.model == "opencv5" and res.k.shape == (5,) and res.covariance.shape == (9, 9)
     assert all(c.model == "opencv5" for c in res.cameras)
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-15)
-    out = cv2.calibrateCameraExtended([W.astype(np.float32)] * 15, [x.reshape(-1, 1, 2).astype(np.float32)
-                                      for x in xis], (640, 480), None, None, criteria=crit)
+    out = cv2.calibrateCameraExtended(
+        [W.astype(np.float32)] * 15,
+        [x.reshape(-1, 1, 2).astype(np.float32) for x in xis],
+        (640, 480),
+        None,
+        None,
+        criteria=crit,
+    )
     rms, K, dist = out[0], out[1], out[2].ravel()
     theirs = np.r_[K[0, 2], K[1, 2], K[0, 0], K[1, 1], dist[:5]]
     ours = np.r_[res.pi, res.s, res.k]
     # float32 corners in OpenCV: agreement to a small fraction of a standard deviation.
     assert abs(res.rms - rms) < 1e-4 * rms
     assert np.abs((ours - theirs) / res.std).max() < 0.02, (ours - theirs) / res.std
-    sd = out[5].ravel()           # fx, fy, cx, cy, k1, k2, p1, p2, k3
+    sd = out[5].ravel()  # fx, fy, cx, cy, k1, k2, p1, p2, k3
     np.testing.assert_allclose(res.std, [sd[2], sd[3], sd[0], sd[1], *sd[4:9]], rtol=0.03)
     truth = np.r_[cams[0].pi, cams[0].s, cams[0].k]
     assert np.all(np.abs(ours - truth) < 4.5 * res.std)
@@ -769,9 +791,15 @@ def test_calibrate_views_opencv5_fix_k3_and_radial_data():
     assert five.rms <= four.rms + 1e-12 <= radial.rms + 2e-12
     assert np.all(np.abs(four.k[2:4]) < 4 * four.std[6:8])
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-15)
-    rms4, K, dist, _, _ = cv2.calibrateCamera([W.astype(np.float32)] * 10, [x.reshape(-1, 1, 2).astype(np.float32)
-                                              for x in xis], (640, 480), None, None,
-                                              flags=cv2.CALIB_FIX_K3, criteria=crit)
+    rms4, K, dist, _, _ = cv2.calibrateCamera(
+        [W.astype(np.float32)] * 10,
+        [x.reshape(-1, 1, 2).astype(np.float32) for x in xis],
+        (640, 480),
+        None,
+        None,
+        flags=cv2.CALIB_FIX_K3,
+        criteria=crit,
+    )
     assert abs(four.rms - rms4) < 1e-4 * rms4
 
 
@@ -784,12 +812,15 @@ def test_calibrate_single_view_opencv5():
     assert calibrate(W3, xi, model="opencv5", distortion=False).camera.k.tolist() == [0.0] * 5
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(model="fisheye"), r"model must be 'radial' .* or 'opencv5' .*got 'fisheye'"),
-    (dict(model=None), r"model must be 'radial'"),
-    (dict(fix_k3=True), r"fix_k3 applies to model='opencv5' only"),
-    (dict(model="opencv5", fix_k3="yes"), r"fix_k3 must be True or False"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(model="fisheye"), r"model must be 'radial' .* or 'opencv5' .*got 'fisheye'"),
+        (dict(model=None), r"model must be 'radial'"),
+        (dict(fix_k3=True), r"fix_k3 applies to model='opencv5' only"),
+        (dict(model="opencv5", fix_k3="yes"), r"fix_k3 must be True or False"),
+    ],
+)
 def test_calibrate_views_model_errors(kwargs, match):
     W, cams = planar_views(3, np.random.default_rng(24))
     with pytest.raises(ValueError, match=match):
@@ -819,9 +850,15 @@ def test_calibrate_views_partial_boards_cut_by_the_frame():
     truth = np.r_[cams[0].pi, cams[0].s, cams[0].k]
     assert np.all(np.abs(np.r_[res.pi, res.s, res.k] - truth) < 4.5 * res.std)
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-15)
-    rms, *_ = cv2.calibrateCamera([W[i].astype(np.float32) for i in index],
-                                  [x.reshape(-1, 1, 2).astype(np.float32) for x in noisy], (640, 480),
-                                  None, None, flags=cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3, criteria=crit)
+    rms, *_ = cv2.calibrateCamera(
+        [W[i].astype(np.float32) for i in index],
+        [x.reshape(-1, 1, 2).astype(np.float32) for x in noisy],
+        (640, 480),
+        None,
+        None,
+        flags=cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3,
+        criteria=crit,
+    )
     assert abs(res.rms - rms) < 1e-4 * rms
 
 
@@ -852,8 +889,16 @@ def _scipy_fit(cameras, Ws, xis, n_shared):
     V = len(Ws)
 
     def cams(p):
-        return [Camera(rotvec=p[n_shared + 6 * v:n_shared + 6 * v + 3], t=p[n_shared + 6 * v + 3:n_shared + 6 * v + 6],
-                       pi=p[0:2], s=p[2:4], k=p[4:n_shared]) for v in range(V)]
+        return [
+            Camera(
+                rotvec=p[n_shared + 6 * v : n_shared + 6 * v + 3],
+                t=p[n_shared + 6 * v + 3 : n_shared + 6 * v + 6],
+                pi=p[0:2],
+                s=p[2:4],
+                k=p[4:n_shared],
+            )
+            for v in range(V)
+        ]
 
     def fun(p):
         return np.concatenate([(c.project(W) - xi).ravel() for c, W, xi in zip(cams(p), Ws, xis)])
@@ -863,13 +908,13 @@ def _scipy_fit(cameras, Ws, xis, n_shared):
         row = 0
         for v, (c, W) in enumerate(zip(cams(p), Ws)):
             J = projection_jacobian(c, W).reshape(-1, 12)
-            out[row:row + J.shape[0], :n_shared] = J[:, 6:6 + n_shared]
-            out[row:row + J.shape[0], n_shared + 6 * v:n_shared + 6 * v + 6] = J[:, :6]
+            out[row : row + J.shape[0], :n_shared] = J[:, 6 : 6 + n_shared]
+            out[row : row + J.shape[0], n_shared + 6 * v : n_shared + 6 * v + 6] = J[:, :6]
             row += J.shape[0]
         return out
 
     c0 = cameras[0]
-    p0 = np.concatenate([c0.pi, c0.s, c0.k[:n_shared - 4], *[np.r_[c.rotvec, c.t] for c in cameras]])
+    p0 = np.concatenate([c0.pi, c0.s, c0.k[: n_shared - 4], *[np.r_[c.rotvec, c.t] for c in cameras]])
     sol = least_squares(fun, p0, jac, method="lm", x_scale="jac", **_LSQ_TOL)
     assert sol.success, sol.message
     return sol.x, float(np.sqrt(2 * sol.cost / sum(len(W) for W in Ws)))
@@ -881,7 +926,7 @@ def test_calibrate_reaches_the_optimum_of_scipy_least_squares_lm():
     lin = linear_calibration(W3, xi)
     ours = calibrate(W3, xi, initial=lin)
     x, rms = _scipy_fit([lin], [W3], [xi], 6)
-    theirs = np.r_[x[6:12], x[0:6]]                    # back to Camera.to_vector()'s order
+    theirs = np.r_[x[6:12], x[0:6]]  # back to Camera.to_vector()'s order
     assert np.abs((ours.camera.to_vector() - theirs) / ours.std).max() < 1e-4
     assert ours.rms == pytest.approx(rms, rel=1e-9)
 
@@ -890,23 +935,28 @@ def test_calibrate_views_reaches_the_optimum_of_scipy_least_squares_lm():
     rng = np.random.default_rng(22)
     W, cams = planar_views(6, rng)
     xis = [c.project(W) + rng.normal(0, 0.2, (len(W), 2)) for c in cams]
-    start = calibrate_views(W, xis, distortion=False)      # both solvers from the same cameras
+    start = calibrate_views(W, xis, distortion=False)  # both solvers from the same cameras
     ours = calibrate_views(W, xis, initial=list(start.cameras))
     x, rms = _scipy_fit(list(start.cameras), [W] * 6, xis, 6)
     assert np.abs((np.r_[ours.pi, ours.s, ours.k] - x[:6]) / ours.std).max() < 1e-4
     assert ours.rms == pytest.approx(rms, rel=1e-9)
 
 
-@pytest.mark.parametrize("func, args", [(calibrate, (W3, TRUTH.project(W3))),
-                                        (calibrate_views, ([W3], [TRUTH.project(W3)]))],
-                         ids=["calibrate", "calibrate_views"])
-@pytest.mark.parametrize("kwargs, match", [
-    ({"max_iterations": True}, "max_iterations must be an integer >= 1, got True"),   # a bool is not a count
-    ({"max_iterations": np.int64(0)}, "max_iterations must be an integer >= 1"),
-    ({"strict": "no"}, "strict must be True or False"),
-    ({"distortion": 1}, "distortion must be True or False"),
-    ({"gtol": np.inf}, "gtol"),
-])
+@pytest.mark.parametrize(
+    "func, args",
+    [(calibrate, (W3, TRUTH.project(W3))), (calibrate_views, ([W3], [TRUTH.project(W3)]))],
+    ids=["calibrate", "calibrate_views"],
+)
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"max_iterations": True}, "max_iterations must be an integer >= 1, got True"),  # a bool is not a count
+        ({"max_iterations": np.int64(0)}, "max_iterations must be an integer >= 1"),
+        ({"strict": "no"}, "strict must be True or False"),
+        ({"distortion": 1}, "distortion must be True or False"),
+        ({"gtol": np.inf}, "gtol"),
+    ],
+)
 def test_solver_options_checked_alike_by_both_fits(func, args, kwargs, match):
     with pytest.raises(ValueError, match=match):
         func(*args, **kwargs)

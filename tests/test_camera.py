@@ -43,6 +43,7 @@ def points_in_front(cam, n, rng, half_width=0.6):
 
 # ----------------------------------------------------------------------- perspective
 
+
 def test_perspective_known_values_and_closed_form():
     np.testing.assert_array_equal(perspective([[2.0, 1.0, 4.0]]), [[0.5, 0.25]])
     rng = np.random.default_rng(0)
@@ -59,22 +60,28 @@ def test_perspective_broadcasts(lead):
     np.testing.assert_allclose(out, np.broadcast_to([0.1, -0.2], lead + (2,)))
 
 
-@pytest.mark.parametrize("X, match", [
-    ([[1.0, 2.0, 0.0]], r"X has 1 point\(s\) at or behind the camera \(X3 <= 0\), first at flat index 0"),
-    ([[1.0, 2.0, 3.0], [0.0, 0.0, -1.0], [1.0, 1.0, -2.0]],
-     r"X has 2 point\(s\) at or behind the camera \(X3 <= 0\), first at flat index 1"),
-    ([1.0, 2.0], r"X must have shape \(\.\.\., 3\), got \(2,\)"),
-    (np.zeros((4, 2)), r"X must have shape \(\.\.\., 3\), got \(4, 2\)"),
-    ([[1.0, np.nan, 3.0]], r"X must be finite, got 1 NaN or inf"),
-    ([[1.0, 2.0, np.inf]], r"X must be finite"),
-    ("abc", r"X must be a numeric array"),
-])
+@pytest.mark.parametrize(
+    "X, match",
+    [
+        ([[1.0, 2.0, 0.0]], r"X has 1 point\(s\) at or behind the camera \(X3 <= 0\), first at flat index 0"),
+        (
+            [[1.0, 2.0, 3.0], [0.0, 0.0, -1.0], [1.0, 1.0, -2.0]],
+            r"X has 2 point\(s\) at or behind the camera \(X3 <= 0\), first at flat index 1",
+        ),
+        ([1.0, 2.0], r"X must have shape \(\.\.\., 3\), got \(2,\)"),
+        (np.zeros((4, 2)), r"X must have shape \(\.\.\., 3\), got \(4, 2\)"),
+        ([[1.0, np.nan, 3.0]], r"X must be finite, got 1 NaN or inf"),
+        ([[1.0, 2.0, np.inf]], r"X must be finite"),
+        ("abc", r"X must be a numeric array"),
+    ],
+)
 def test_perspective_errors(X, match):
     with pytest.raises(ValueError, match=match):
         perspective(X)
 
 
 # ------------------------------------------------------------------- the camera model
+
 
 def test_project_matches_the_model_written_out():
     cam = make_camera()
@@ -86,15 +93,16 @@ def test_world_to_camera_and_R_match_scipy():
     cam = make_camera()
     np.testing.assert_allclose(cam.R, Rotation.from_rotvec(np.array(cam.rotvec)).as_matrix(), atol=2e-16)
     W = np.random.default_rng(2).normal(size=(50, 3))
-    np.testing.assert_allclose(cam.world_to_camera(W), Rotation.from_rotvec(np.array(cam.rotvec)).apply(W - cam.t),
-                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(
+        cam.world_to_camera(W), Rotation.from_rotvec(np.array(cam.rotvec)).apply(W - cam.t), rtol=0, atol=1e-14
+    )
     # t is the camera centre: it maps to the origin of the camera frame.
     np.testing.assert_allclose(cam.world_to_camera(cam.t), [0, 0, 0], atol=1e-15)
 
 
 def test_optical_axis_projects_to_the_principal_point():
     cam = make_camera()
-    on_axis = cam.t + np.outer([1.0, 5.0, 100.0], cam.R[2])   # t + z k, k the third row of R
+    on_axis = cam.t + np.outer([1.0, 5.0, 100.0], cam.R[2])  # t + z k, k the third row of R
     np.testing.assert_allclose(cam.project(on_axis), np.broadcast_to(cam.pi, (3, 2)), rtol=0, atol=1e-10)
 
 
@@ -165,7 +173,7 @@ def test_to_pixels_and_to_canonical_are_inverse():
 
 
 def test_to_canonical_beyond_monotonic_radius_raises():
-    cam = make_camera((-0.3, 0.0))           # g turns over at |y| = 0.7027 canonical units
+    cam = make_camera((-0.3, 0.0))  # g turns over at |y| = 0.7027 canonical units
     with pytest.raises(ValueError, match=r"not unique"):
         cam.to_canonical([[320.0 + 800.0 * 0.75, 240.0]])
 
@@ -183,6 +191,7 @@ def test_camera_methods_broadcast(lead):
 
 # ------------------------------------------------------------- points behind the camera
 
+
 def test_points_behind_camera_raise_and_in_front_masks_them():
     cam = make_camera()
     rng = np.random.default_rng(6)
@@ -192,8 +201,11 @@ def test_points_behind_camera_raise_and_in_front_masks_them():
     np.testing.assert_array_equal(mask, X3 > 0)
     assert 0 < mask.sum() < 100
     first_bad = int(np.flatnonzero(~mask)[0])
-    with pytest.raises(ValueError, match=rf"W has {100 - mask.sum()} point\(s\) at or behind the camera "
-                                         rf"\(X3 <= 0\), first at flat index {first_bad}"):
+    with pytest.raises(
+        ValueError,
+        match=rf"W has {100 - mask.sum()} point\(s\) at or behind the camera "
+        rf"\(X3 <= 0\), first at flat index {first_bad}",
+    ):
         cam.project(W)
     # The masked points project fine.
     assert np.all(np.isfinite(cam.project(W[mask])))
@@ -201,13 +213,14 @@ def test_points_behind_camera_raise_and_in_front_masks_them():
 
 def test_point_in_the_camera_plane_is_rejected():
     cam = make_camera()
-    in_plane = cam.t + 3 * cam.R[0]           # X = (3, 0, 0): X3 = 0 exactly
+    in_plane = cam.t + 3 * cam.R[0]  # X = (3, 0, 0): X3 = 0 exactly
     assert not cam.in_front(in_plane)
     with pytest.raises(ValueError, match=r"at or behind the camera"):
         cam.project([in_plane])
 
 
 # ------------------------------------------------------------------ parameter vector
+
 
 def test_to_vector_order_follows_the_notes():
     cam = Camera(rotvec=[1, 2, 3], t=[4, 5, 6], pi=[7, 8], s=[9, 10], k=[11, 12])
@@ -227,8 +240,11 @@ def test_to_vector_from_vector_round_trip(p, s1, s2):
 
 
 def test_from_vector_errors():
-    with pytest.raises(ValueError, match=r"p must have shape \(12,\) as \[r\(3\), t\(3\), pi\(2\), s\(2\), k\(2\)\] or \(15,\) "
-                                         r"with p1, p2, k3 appended, got \(11,\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"p must have shape \(12,\) as \[r\(3\), t\(3\), pi\(2\), s\(2\), k\(2\)\] or \(15,\) "
+        r"with p1, p2, k3 appended, got \(11,\)",
+    ):
         Camera.from_vector(np.ones(11))
     with pytest.raises(ValueError, match=r"p must be finite"):
         Camera.from_vector([np.nan] + [1.0] * 11)
@@ -246,18 +262,22 @@ def test_equality():
 
 # ------------------------------------------------------------------ validation
 
-@pytest.mark.parametrize("field, value, match", [
-    ("rotvec", [0.0, 1.0], r"rotvec must have shape \(3,\), got \(2,\)"),
-    ("t", [[0.0, 0.0, 1.0]], r"t must have shape \(3,\), got \(1, 3\)"),
-    ("pi", [1.0, 2.0, 3.0], r"pi must have shape \(2,\), got \(3,\)"),
-    ("s", 800.0, r"s must have shape \(2,\), got \(\)"),
-    ("k", [0.1], r"k must have shape \(2,\) as \(k1, k2\) or \(5,\).*, got \(1,\)"),
-    ("t", [0.0, np.nan, 1.0], r"t must be finite, got 1 NaN or inf"),
-    ("pi", [np.inf, 0.0], r"pi must be finite"),
-    ("rotvec", ["a", "b", "c"], r"rotvec must be a numeric array"),
-    ("s", [800.0, 0.0], r"s must be positive \(pixels per canonical unit\), got \[800\.0, 0\.0\]"),
-    ("s", [-800.0, 800.0], r"s must be positive \(pixels per canonical unit\), got \[-800\.0, 800\.0\]"),
-])
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("rotvec", [0.0, 1.0], r"rotvec must have shape \(3,\), got \(2,\)"),
+        ("t", [[0.0, 0.0, 1.0]], r"t must have shape \(3,\), got \(1, 3\)"),
+        ("pi", [1.0, 2.0, 3.0], r"pi must have shape \(2,\), got \(3,\)"),
+        ("s", 800.0, r"s must have shape \(2,\), got \(\)"),
+        ("k", [0.1], r"k must have shape \(2,\) as \(k1, k2\) or \(5,\).*, got \(1,\)"),
+        ("t", [0.0, np.nan, 1.0], r"t must be finite, got 1 NaN or inf"),
+        ("pi", [np.inf, 0.0], r"pi must be finite"),
+        ("rotvec", ["a", "b", "c"], r"rotvec must be a numeric array"),
+        ("s", [800.0, 0.0], r"s must be positive \(pixels per canonical unit\), got \[800\.0, 0\.0\]"),
+        ("s", [-800.0, 800.0], r"s must be positive \(pixels per canonical unit\), got \[-800\.0, 800\.0\]"),
+    ],
+)
 def test_constructor_rejects_bad_fields(field, value, match):
     args = dict(rotvec=[0.0, 0.0, 0.0], t=[0.0, 0.0, 0.0], pi=[320.0, 240.0], s=[800.0, 800.0], k=[0.0, 0.0])
     args[field] = value
@@ -265,26 +285,29 @@ def test_constructor_rejects_bad_fields(field, value, match):
         Camera(**args)
 
 
-@pytest.mark.parametrize("args, match", [
-    (dict(K=np.eye(2)), r"K must have shape \(\.\.\., 3, 3\), got \(2, 2\)"),
-    (dict(K=[[800.0, 1.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]), r"K must be .* \(no skew\)"),
-    (dict(K=[[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 2.0]]), r"K must be .* \(no skew\)"),
-    # OpenCV's own rules: 4, 5, 8, 12 or 14 coefficients as a vector, nothing else.
-    (dict(dist=[0.1]), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 1: \[0\.1\]"),
-    (dict(dist=[0.1, 0.0]), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 2"),
-    (dict(dist=[0.1, 0.0, 0.0]), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 3"),
-    (dict(dist=np.zeros(6)), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 6"),
-    (dict(dist=np.zeros((3, 3))), r"dist must be a vector of shape \(n,\), \(1, n\) or \(n, 1\).*\(3, 3\)"),
-    (dict(dist=np.zeros((2, 5))), r"dist must be a vector of shape .*\(2, 5\)"),
-    (dict(dist=np.zeros((1, 1, 5))), r"dist must be a vector of shape .*\(1, 1, 5\)"),
-    (dict(dist=[0.1, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0]), r"dist has nonzero rational, thin-prism or tilt terms"),
-    (dict(dist=np.r_[np.zeros(13), 0.01]), r"dist has nonzero rational, thin-prism or tilt terms"),
-    (dict(dist=[0.1, np.nan, 0.0, 0.0]), r"dist must be finite"),
-    (dict(rvec=[0.1, 0.2]), r"rvec and tvec must have 3 entries, got 2 and 3"),
-    (dict(tvec=np.zeros(4)), r"rvec and tvec must have 3 entries, got 3 and 4"),
-    (dict(tvec=[0.0, np.nan, 1.0]), r"tvec must be finite"),
-    (dict(K=[[-800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]), r"s must be positive"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (dict(K=np.eye(2)), r"K must have shape \(\.\.\., 3, 3\), got \(2, 2\)"),
+        (dict(K=[[800.0, 1.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]), r"K must be .* \(no skew\)"),
+        (dict(K=[[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 2.0]]), r"K must be .* \(no skew\)"),
+        # OpenCV's own rules: 4, 5, 8, 12 or 14 coefficients as a vector, nothing else.
+        (dict(dist=[0.1]), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 1: \[0\.1\]"),
+        (dict(dist=[0.1, 0.0]), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 2"),
+        (dict(dist=[0.1, 0.0, 0.0]), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 3"),
+        (dict(dist=np.zeros(6)), r"dist must have 4, 5, 8, 12 or 14 coefficients .*got 6"),
+        (dict(dist=np.zeros((3, 3))), r"dist must be a vector of shape \(n,\), \(1, n\) or \(n, 1\).*\(3, 3\)"),
+        (dict(dist=np.zeros((2, 5))), r"dist must be a vector of shape .*\(2, 5\)"),
+        (dict(dist=np.zeros((1, 1, 5))), r"dist must be a vector of shape .*\(1, 1, 5\)"),
+        (dict(dist=[0.1, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0]), r"dist has nonzero rational, thin-prism or tilt terms"),
+        (dict(dist=np.r_[np.zeros(13), 0.01]), r"dist has nonzero rational, thin-prism or tilt terms"),
+        (dict(dist=[0.1, np.nan, 0.0, 0.0]), r"dist must be finite"),
+        (dict(rvec=[0.1, 0.2]), r"rvec and tvec must have 3 entries, got 2 and 3"),
+        (dict(tvec=np.zeros(4)), r"rvec and tvec must have 3 entries, got 3 and 4"),
+        (dict(tvec=[0.0, np.nan, 1.0]), r"tvec must be finite"),
+        (dict(K=[[-800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]), r"s must be positive"),
+    ],
+)
 def test_from_opencv_errors(args, match):
     full = dict(K=make_camera().K, dist=np.zeros(5), rvec=np.zeros(3), tvec=np.array([0.0, 0.0, 5.0]))
     full.update(args)
@@ -292,13 +315,16 @@ def test_from_opencv_errors(args, match):
         Camera.from_opencv(**full)
 
 
-@pytest.mark.parametrize("method, arg, match", [
-    ("project", [1.0, 2.0], r"W must have shape \(\.\.\., 3\), got \(2,\)"),
-    ("world_to_camera", [[np.nan, 0.0, 0.0]], r"W must be finite"),
-    ("in_front", np.zeros((2, 4)), r"W must have shape \(\.\.\., 3\), got \(2, 4\)"),
-    ("to_canonical", [1.0, 2.0, 3.0], r"xi must have shape \(\.\.\., 2\), got \(3,\)"),
-    ("to_pixels", [[np.inf, 0.0]], r"x must be finite"),
-])
+@pytest.mark.parametrize(
+    "method, arg, match",
+    [
+        ("project", [1.0, 2.0], r"W must have shape \(\.\.\., 3\), got \(2,\)"),
+        ("world_to_camera", [[np.nan, 0.0, 0.0]], r"W must be finite"),
+        ("in_front", np.zeros((2, 4)), r"W must have shape \(\.\.\., 3\), got \(2, 4\)"),
+        ("to_canonical", [1.0, 2.0, 3.0], r"xi must have shape \(\.\.\., 2\), got \(3,\)"),
+        ("to_pixels", [[np.inf, 0.0]], r"x must be finite"),
+    ],
+)
 def test_methods_reject_bad_points(method, arg, match):
     with pytest.raises(ValueError, match=match):
         getattr(make_camera(), method)(arg)
@@ -306,24 +332,28 @@ def test_methods_reject_bad_points(method, arg, match):
 
 # ------------------------------------------------------------ immutability and replace
 
+
 def test_replace_changes_one_field_and_keeps_the_rest():
     cam = make_camera()
     R = cam.R
     new = dataclasses.replace(cam, k=(0.1, 0.0))
     np.testing.assert_array_equal(new.k, [0.1, 0.0])
     np.testing.assert_array_equal(new.to_vector()[:10], cam.to_vector()[:10])
-    np.testing.assert_array_equal(cam.k, [-0.35, 0.12])        # the original is untouched
+    np.testing.assert_array_equal(cam.k, [-0.35, 0.12])  # the original is untouched
     # A new rotation gives a new R, not the cached one of the original.
     turned = dataclasses.replace(cam, rotvec=[0.0, 0.0, np.pi / 2])
     np.testing.assert_allclose(turned.R, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-16)
     np.testing.assert_array_equal(cam.R, R)
 
 
-@pytest.mark.parametrize("change, match", [
-    (dict(s=(0.0, 800.0)), r"s must be positive"),
-    (dict(k=(0.1, 0.2, 0.3)), r"k must have shape \(2,\) as \(k1, k2\) or \(5,\).*, got \(3,\)"),
-    (dict(t=(0.0, np.nan, 0.0)), r"t must be finite"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(s=(0.0, 800.0)), r"s must be positive"),
+        (dict(k=(0.1, 0.2, 0.3)), r"k must have shape \(2,\) as \(k1, k2\) or \(5,\).*, got \(3,\)"),
+        (dict(t=(0.0, np.nan, 0.0)), r"t must be finite"),
+    ],
+)
 def test_replace_revalidates(change, match):
     with pytest.raises(ValueError, match=match):
         dataclasses.replace(make_camera(), **change)
@@ -351,7 +381,7 @@ def test_camera_does_not_alias_caller_arrays():
     t[0] = 99.0
     assert cam.t[0] == 0.5
     p = cam.to_vector()
-    p[:] = 0.0                       # the returned vector is the caller's to modify
+    p[:] = 0.0  # the returned vector is the caller's to modify
     assert cam.t[0] == 0.5
     K = cam.K
     K[0, 0] = 1.0
@@ -424,8 +454,10 @@ def test_from_opencv_none_or_empty_means_no_distortion(dist):
     np.testing.assert_allclose(back.project(W), xi_cv.reshape(-1, 2), atol=1e-9)
 
 
-@pytest.mark.parametrize("shape", [(1,), (2,), (3,), (4,), (5,), (6,), (8,), (12,), (14,), (15,),
-                                   (1, 5), (5, 1), (1, 4), (14, 1), (2, 5), (3, 3)])
+@pytest.mark.parametrize(
+    "shape",
+    [(1,), (2,), (3,), (4,), (5,), (6,), (8,), (12,), (14,), (15,), (1, 5), (5, 1), (1, 4), (14, 1), (2, 5), (3, 3)],
+)
 def test_from_opencv_accepts_exactly_the_distortion_shapes_opencv_accepts(shape):
     cam = make_camera((0.0, 0.0))
     K, _, rvec, tvec = cam.to_opencv()

@@ -16,8 +16,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "camcourse", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "camcourse", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 def test_version_matches_package_metadata():
@@ -80,12 +81,15 @@ def test_lab_on_a_missing_folder_is_a_clean_error(tmp_path):
     assert out.stderr.startswith("camcourse lab: error: folder ") and "Traceback" not in out.stderr
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["release", "{tmp}/nowhere", "-o", "{tmp}/out"], "camcourse release: error: source must be a folder"),
-    (["release", "--edition", "student"], "camcourse release: error: --edition student needs -o DIR"),
-    (["figures", "-o", "{tmp}/file/figures"], "camcourse figures: error: "),
-    (["init", "{tmp}/full"], "camcourse init: error: dest must be a new or empty folder"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["release", "{tmp}/nowhere", "-o", "{tmp}/out"], "camcourse release: error: source must be a folder"),
+        (["release", "--edition", "student"], "camcourse release: error: --edition student needs -o DIR"),
+        (["figures", "-o", "{tmp}/file/figures"], "camcourse figures: error: "),
+        (["init", "{tmp}/full"], "camcourse init: error: dest must be a new or empty folder"),
+    ],
+)
 def test_every_subcommand_reports_errors_the_same_way(tmp_path, argv, message):
     (tmp_path / "file").write_text("not a folder")
     (tmp_path / "full").mkdir()
@@ -123,7 +127,8 @@ def test_init_copies_the_course_without_solutions(tmp_path):
     lectures = sorted(p.name for p in (dest / "notebooks").glob("*.ipynb"))
     assert lectures == sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb"))
     assert sorted(p.name for p in (dest / "exercises").glob("*.ipynb")) == sorted(
-        p.name for p in (ROOT / "exercises").glob("*.ipynb"))
+        p.name for p in (ROOT / "exercises").glob("*.ipynb")
+    )
     assert not (dest / "exercises" / "source").exists()
     assert (dest / "docs" / "conventions.md").is_file() and (dest / "LICENSE-content").is_file()
     assert not (dest / "camcourse").exists()  # the library is the installed one
@@ -131,8 +136,9 @@ def test_init_copies_the_course_without_solutions(tmp_path):
         assert "### BEGIN SOLUTION" not in nb.read_text(encoding="utf-8")
 
 
-@pytest.mark.parametrize("module, hint", [("nbformat", "camcourse[grade]"),
-                                          ("camcourse.grading.release", "student edition has no grader")])
+@pytest.mark.parametrize(
+    "module, hint", [("nbformat", "camcourse[grade]"), ("camcourse.grading.release", "student edition has no grader")]
+)
 def test_a_missing_component_is_named_not_a_traceback(monkeypatch, capsys, tmp_path, module, hint):
     for name in [m for m in sys.modules if m == module or m.startswith(module + ".")]:
         monkeypatch.delitem(sys.modules, name)
@@ -143,8 +149,9 @@ def test_a_missing_component_is_named_not_a_traceback(monkeypatch, capsys, tmp_p
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("statuses, code", [(["graded", "incomplete: cell 3 timed out"], 0),
-                                            (["graded", "grader error"], 1)])
+@pytest.mark.parametrize(
+    "statuses, code", [(["graded", "incomplete: cell 3 timed out"], 0), (["graded", "grader error"], 1)]
+)
 def test_grade_exits_non_zero_only_on_a_grader_error(monkeypatch, tmp_path, capsys, statuses, code):
     from types import SimpleNamespace
 
@@ -168,4 +175,4 @@ def test_student_edition_library_flag_must_be_a_bool(tmp_path, flag):
 
     with pytest.raises(ValueError, match=r"^library must be True or False, got "):
         build_student_edition(Path(__file__).resolve().parents[1], tmp_path / "out", library=flag)
-    assert not (tmp_path / "out").exists()         # refused before anything is written
+    assert not (tmp_path / "out").exists()  # refused before anything is written

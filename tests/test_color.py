@@ -68,7 +68,7 @@ class TestMasksAndMosaic:
         assert m.shape == shape + (3,) and m.dtype == bool
         for c, ref in enumerate(masks_CFA_Bayer(shape, pattern)):
             np.testing.assert_array_equal(m[..., c], ref)
-        np.testing.assert_array_equal(m.sum(axis=2), 1)     # one filter per pixel
+        np.testing.assert_array_equal(m.sum(axis=2), 1)  # one filter per pixel
 
     @pytest.mark.parametrize("pattern", PATTERNS)
     def test_tile_layout(self, pattern):
@@ -93,12 +93,15 @@ class TestMasksAndMosaic:
         assert bayer_mosaic(np.zeros((4, 4, 3), np.float32)).dtype == np.float32
         assert bayer_mosaic(np.zeros((4, 4, 3), np.uint8)).dtype == np.float64
 
-    @pytest.mark.parametrize("shape, match", [
-        ((4,), r"shape must be \(H, W\), got \(4,\)"),
-        ((4, 4, 3), r"shape must be \(H, W\), got \(4, 4, 3\)"),
-        ((4, -1), r"shape must be an integer in \[0, "),
-        ((4, 2.5), r"shape must be an integer in \[0, "),
-    ])
+    @pytest.mark.parametrize(
+        "shape, match",
+        [
+            ((4,), r"shape must be \(H, W\), got \(4,\)"),
+            ((4, 4, 3), r"shape must be \(H, W\), got \(4, 4, 3\)"),
+            ((4, -1), r"shape must be an integer in \[0, "),
+            ((4, 2.5), r"shape must be an integer in \[0, "),
+        ],
+    )
     def test_bad_shape(self, shape, match):
         with pytest.raises(ValueError, match=match):
             bayer_masks(shape)
@@ -113,12 +116,15 @@ class TestMasksAndMosaic:
             with pytest.raises(ValueError, match="pattern must be one of"):
                 f(np.zeros((4, 4)), pattern)
 
-    @pytest.mark.parametrize("rgb, match", [
-        (np.zeros((4, 4)), r"rgb must have shape \(H, W, 3\), got \(4, 4\)"),
-        (np.zeros((4, 4, 4)), r"rgb must have shape \(H, W, 3\), got \(4, 4, 4\)"),
-        (np.array([["r"]]), "rgb must be a numeric array"),
-        (np.full((2, 2, 3), np.nan), "rgb must be finite"),
-    ])
+    @pytest.mark.parametrize(
+        "rgb, match",
+        [
+            (np.zeros((4, 4)), r"rgb must have shape \(H, W, 3\), got \(4, 4\)"),
+            (np.zeros((4, 4, 4)), r"rgb must have shape \(H, W, 3\), got \(4, 4, 4\)"),
+            (np.array([["r"]]), "rgb must be a numeric array"),
+            (np.full((2, 2, 3), np.nan), "rgb must be finite"),
+        ],
+    )
     def test_bad_rgb(self, rgb, match):
         with pytest.raises(ValueError, match=match):
             bayer_mosaic(rgb)
@@ -130,21 +136,24 @@ def _mirror_bilinear(raw, pattern):
     k_g = np.array([[0, 1, 0], [1, 4, 1], [0, 1, 0]]) / 4.0
     k_rb = np.array([[1, 2, 1], [2, 4, 2], [1, 2, 1]]) / 4.0
     m = bayer_masks(raw.shape, pattern)
-    return np.stack([ndi.convolve(raw * m[..., c], k, mode="mirror")
-                     for c, k in enumerate((k_rb, k_g, k_rb))], axis=-1)
+    return np.stack([ndi.convolve(raw * m[..., c], k, mode="mirror") for c, k in enumerate((k_rb, k_g, k_rb))], axis=-1)
 
 
 def _mirror_malvar(raw, pattern):
     """The paper's four 5x5 filters (Malvar, He, Cutler 2004, Fig. 2), mirror borders (scipy)."""
-    g_at_rb = np.array([[0, 0, -1, 0, 0], [0, 0, 2, 0, 0], [-1, 2, 4, 2, -1],
-                        [0, 0, 2, 0, 0], [0, 0, -1, 0, 0]]) / 8.0
-    rb_at_g_row = np.array([[0, 0, .5, 0, 0], [0, -1, 0, -1, 0], [-1, 4, 5, 4, -1],
-                            [0, -1, 0, -1, 0], [0, 0, .5, 0, 0]]) / 8.0   # colour beside, in the row
+    g_at_rb = np.array([[0, 0, -1, 0, 0], [0, 0, 2, 0, 0], [-1, 2, 4, 2, -1], [0, 0, 2, 0, 0], [0, 0, -1, 0, 0]]) / 8.0
+    rb_at_g_row = (
+        np.array([[0, 0, 0.5, 0, 0], [0, -1, 0, -1, 0], [-1, 4, 5, 4, -1], [0, -1, 0, -1, 0], [0, 0, 0.5, 0, 0]]) / 8.0
+    )  # colour beside, in the row
     rb_at_g_col = rb_at_g_row.T
-    rb_at_br = np.array([[0, 0, -1.5, 0, 0], [0, 2, 0, 2, 0], [-1.5, 0, 6, 0, -1.5],
-                         [0, 2, 0, 2, 0], [0, 0, -1.5, 0, 0]]) / 8.0
-    f = {name: ndi.convolve(raw, k, mode="mirror") for name, k in
-         [("g", g_at_rb), ("row", rb_at_g_row), ("col", rb_at_g_col), ("diag", rb_at_br)]}
+    rb_at_br = (
+        np.array([[0, 0, -1.5, 0, 0], [0, 2, 0, 2, 0], [-1.5, 0, 6, 0, -1.5], [0, 2, 0, 2, 0], [0, 0, -1.5, 0, 0]])
+        / 8.0
+    )
+    f = {
+        name: ndi.convolve(raw, k, mode="mirror")
+        for name, k in [("g", g_at_rb), ("row", rb_at_g_row), ("col", rb_at_g_col), ("diag", rb_at_br)]
+    }
     m = bayer_masks(raw.shape, pattern)
     rows = np.arange(raw.shape[0])[:, None] % 2
     cols = np.arange(raw.shape[1])[None, :] % 2
@@ -154,8 +163,8 @@ def _mirror_malvar(raw, pattern):
     out[..., 1] = np.where(m[..., 1], raw, f["g"])
     for c, own_row, own_col in ((0, red_row, red_col), (2, ~red_row, ~red_col)):
         val = np.where(m[..., c], raw, f["diag"])
-        val = np.where(m[..., 1] & own_row, f["row"], val)     # green in this colour's rows
-        val = np.where(m[..., 1] & own_col, f["col"], val)     # green in this colour's columns
+        val = np.where(m[..., 1] & own_row, f["row"], val)  # green in this colour's rows
+        val = np.where(m[..., 1] & own_col, f["col"], val)  # green in this colour's columns
         out[..., c] = val
     return out
 
@@ -172,9 +181,12 @@ class TestDemosaicBilinear:
     @pytest.mark.parametrize("pattern", PATTERNS)
     def test_random_floats_close_to_colour(self, pattern):
         raw = np.random.default_rng(3).random((20, 26))
-        np.testing.assert_allclose(demosaic_bilinear(raw, pattern)[1:-1, 1:-1],
-                                   demosaicing_CFA_Bayer_bilinear(raw, pattern)[1:-1, 1:-1],
-                                   rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(
+            demosaic_bilinear(raw, pattern)[1:-1, 1:-1],
+            demosaicing_CFA_Bayer_bilinear(raw, pattern)[1:-1, 1:-1],
+            rtol=1e-14,
+            atol=1e-15,
+        )
 
     @pytest.mark.parametrize("pattern", PATTERNS)
     @pytest.mark.parametrize("shape", SHAPES)
@@ -183,8 +195,12 @@ class TestDemosaicBilinear:
         np.testing.assert_array_equal(demosaic_bilinear(raw, pattern), _mirror_bilinear(raw, pattern))
 
     # OpenCV names a Bayer layout by the tile that starts at (1, 1), one pixel in
-    OPENCV_CODE = {"RGGB": "COLOR_BayerBG2RGB", "BGGR": "COLOR_BayerRG2RGB",
-                   "GRBG": "COLOR_BayerGB2RGB", "GBRG": "COLOR_BayerGR2RGB"}
+    OPENCV_CODE = {
+        "RGGB": "COLOR_BayerBG2RGB",
+        "BGGR": "COLOR_BayerRG2RGB",
+        "GRBG": "COLOR_BayerGB2RGB",
+        "GBRG": "COLOR_BayerGR2RGB",
+    }
 
     @pytest.mark.parametrize("pattern", PATTERNS)
     def test_close_to_opencv_on_interior(self, pattern):
@@ -203,7 +219,7 @@ class TestDemosaicBilinear:
         np.testing.assert_array_equal(out[m], np.repeat(raw[..., None], 3, axis=2)[m])
 
     def test_tall_image_spans_strips(self):
-        raw = integer_mosaic((101, 9), seed=6)      # many strips, odd last strip
+        raw = integer_mosaic((101, 9), seed=6)  # many strips, odd last strip
         np.testing.assert_array_equal(demosaic_bilinear(raw, "GBRG"), _mirror_bilinear(raw, "GBRG"))
 
 
@@ -233,8 +249,14 @@ class TestDemosaicMalvar:
 
 class TestDemosaicCommon:
     @settings(max_examples=40, deadline=None)
-    @given(h=st.integers(2, 11), w=st.integers(2, 11), pattern=st.sampled_from(PATTERNS),
-           seed=st.integers(0, 2**32 - 1), a=st.integers(-8, 8), b=st.integers(-8, 8))
+    @given(
+        h=st.integers(2, 11),
+        w=st.integers(2, 11),
+        pattern=st.sampled_from(PATTERNS),
+        seed=st.integers(0, 2**32 - 1),
+        a=st.integers(-8, 8),
+        b=st.integers(-8, 8),
+    )
     def test_property_any_shape(self, h, w, pattern, seed, a, b):
         # every size down to one tile matches the reference convolutions, and both
         # demosaicers are linear in the mosaic
@@ -243,8 +265,7 @@ class TestDemosaicCommon:
         np.testing.assert_array_equal(demosaic_bilinear(x, pattern), _mirror_bilinear(x, pattern))
         np.testing.assert_array_equal(demosaic_malvar(x, pattern), _mirror_malvar(x, pattern))
         for f in DEMOSAICERS:
-            np.testing.assert_array_equal(f(a * x + b * y, pattern),
-                                          a * f(x, pattern) + b * f(y, pattern))
+            np.testing.assert_array_equal(f(a * x + b * y, pattern), a * f(x, pattern) + b * f(y, pattern))
 
     @pytest.mark.parametrize("f", DEMOSAICERS)
     @pytest.mark.parametrize("pattern", PATTERNS)
@@ -270,15 +291,18 @@ class TestDemosaicCommon:
         np.testing.assert_array_equal(raw, copy)
 
     @pytest.mark.parametrize("f", DEMOSAICERS)
-    @pytest.mark.parametrize("raw, match", [
-        (np.zeros((8, 8, 3)), r"raw must be a 2-D Bayer mosaic of shape \(H, W\), got shape \(8, 8, 3\)"),
-        (np.zeros(8), r"raw must be a 2-D Bayer mosaic of shape \(H, W\), got shape \(8,\)"),
-        (np.zeros((1, 8)), r"raw must be at least 2 x 2"),
-        (np.array([["a", "b"], ["c", "d"]]), "raw must be a numeric array, got dtype <U1"),
-        (np.zeros((4, 4), complex), "raw must be real"),
-        (np.full((4, 4), np.inf), "raw must be finite"),
-        (np.zeros((4, 4), object), "raw must be a numeric array, got dtype object"),
-    ])
+    @pytest.mark.parametrize(
+        "raw, match",
+        [
+            (np.zeros((8, 8, 3)), r"raw must be a 2-D Bayer mosaic of shape \(H, W\), got shape \(8, 8, 3\)"),
+            (np.zeros(8), r"raw must be a 2-D Bayer mosaic of shape \(H, W\), got shape \(8,\)"),
+            (np.zeros((1, 8)), r"raw must be at least 2 x 2"),
+            (np.array([["a", "b"], ["c", "d"]]), "raw must be a numeric array, got dtype <U1"),
+            (np.zeros((4, 4), complex), "raw must be real"),
+            (np.full((4, 4), np.inf), "raw must be finite"),
+            (np.zeros((4, 4), object), "raw must be a numeric array, got dtype object"),
+        ],
+    )
     def test_bad_raw(self, f, raw, match):
         with pytest.raises(ValueError, match=match):
             f(raw)
@@ -313,8 +337,7 @@ class TestPSNR:
             p_mal = psnr(astronaut, demosaic_malvar(raw, pattern), 1.0)
             # colour-demosaicing's Malvar agrees away from the border
             ref = demosaicing_CFA_Bayer_Malvar2004(raw, pattern)
-            np.testing.assert_allclose(demosaic_malvar(raw, pattern)[2:-2, 2:-2], ref[2:-2, 2:-2],
-                                       atol=1e-12)
+            np.testing.assert_allclose(demosaic_malvar(raw, pattern)[2:-2, 2:-2], ref[2:-2, 2:-2], atol=1e-12)
             assert 29.5 < p_bil < 31.5
             assert 33.5 < p_mal < 35.5
             assert p_mal > p_bil + 3.0
@@ -350,7 +373,7 @@ class TestCaptures:
         assert inner.mean() == pytest.approx(float(self.SENSOR.expected(10000.0, 1.0)), abs=0.5)
 
     def test_three_sensor_resolves_more_than_bayer(self, astronaut):
-        flux = 30000.0 * astronaut                         # bright: shot noise well below detail
+        flux = 30000.0 * astronaut  # bright: shot noise well below detail
         s = self.SENSOR
         truth = s.expected(flux, 1.0)
         three = three_sensor_capture(flux, s, 1.0, rng=2)
@@ -369,11 +392,10 @@ class TestCaptures:
         # 2000-20000 photons/s for 0.5 s: hundreds of electrons per pixel and channel
         flux = np.random.default_rng(5).uniform(2000, 20000, (10, 12, 3))
         s = self.SENSOR
-        np.testing.assert_array_equal(three_sensor_capture(flux, s, 0.5, rng=6),
-                                      s.capture(flux, 0.5, rng=6))
+        np.testing.assert_array_equal(three_sensor_capture(flux, s, 0.5, rng=6), s.capture(flux, 0.5, rng=6))
         raw = s.capture(bayer_mosaic(flux, "RGGB"), 0.5, rng=6)
         np.testing.assert_array_equal(bayer_capture(flux, s, 0.5, rng=6), demosaic_bilinear(raw, "RGGB"))
-        with pytest.raises(TypeError):          # the fast path is gone (issue 14)
+        with pytest.raises(TypeError):  # the fast path is gone (issue 14)
             three_sensor_capture(flux, s, 0.5, rng=6, exact=False)
 
     def test_bad_input(self):

@@ -82,7 +82,7 @@ def trusted(ref, inner):
     for r in range(rows):
         for c in range(cols):
             r0, c0 = min(max(r - 1, 0), rows - 3), min(max(c - 1, 0), cols - 3)
-            rr, cc = np.mgrid[r0:r0 + 3, c0:c0 + 3]
+            rr, cc = np.mgrid[r0 : r0 + 3, c0 : c0 + 3]
             nb = (rr != r) | (cc != c)
             src = np.stack([cc[nb], rr[nb]], -1).astype(np.float32)
             H, _ = cv2.findHomography(src, R[rr[nb], cc[nb]].astype(np.float32), 0)
@@ -102,8 +102,9 @@ def check_no_wrong_corner(xi, refs, inner, size=640, slack=1.0):
     """
     cols, rows = inner
     X = xi.reshape(rows, cols, 2)
-    sp = np.minimum(np.linalg.norm(np.gradient(X, axis=0), axis=-1),
-                    np.linalg.norm(np.gradient(X, axis=1), axis=-1)).ravel()
+    sp = np.minimum(
+        np.linalg.norm(np.gradient(X, axis=0), axis=-1), np.linalg.norm(np.gradient(X, axis=1), axis=-1)
+    ).ravel()
     tol = slack * np.maximum(max(1.0, size / 1000), 0.03 * sp)
     best = np.full(len(xi), np.inf)
     judged = np.zeros(len(xi), bool)
@@ -112,7 +113,7 @@ def check_no_wrong_corner(xi, refs, inner, size=640, slack=1.0):
             continue
         for R in symmetries(ref, inner):
             d = np.linalg.norm(xi - R, axis=1)
-            if np.median(d) < 2:                     # the same labelling
+            if np.median(d) < 2:  # the same labelling
                 good = trusted(R, inner) | (d <= tol)
                 best = np.minimum(best, np.where(good, d, np.inf))
                 judged |= good
@@ -177,14 +178,16 @@ def test_stressed_photographs(data_dir, name, kind):
         # JPEG blocks move a corner by up to a pixel or so, and a blur of 3 px drags the border
         # corners of Bouguet's most oblique views (cells 6-8 px high) by up to about 2.2 px; a
         # wrong corner (the issue's measure: OpenCV's classic detector on Bouguet) is off by 4-13.
-        check_no_wrong_corner(xi, refs, inner, max(photo(path, kind).shape),
-                              {"jpeg10": 2.0, "blur3": 3.0}.get(kind, 1.0))
+        check_no_wrong_corner(
+            xi, refs, inner, max(photo(path, kind).shape), {"jpeg10": 2.0, "blur3": 3.0}.get(kind, 1.0)
+        )
         assert np.isfinite(xi).all()
     assert not missed, "\n".join(missed)
 
 
-@pytest.mark.parametrize("photo_name, kind, finder", [("Image18.tif", "jpeg10", "classic"),
-                                                      ("Image7.tif", "blur3", "sb")])
+@pytest.mark.parametrize(
+    "photo_name, kind, finder", [("Image18.tif", "jpeg10", "classic"), ("Image7.tif", "blur3", "sb")]
+)
 def test_stressed_bouguet_photographs_opencv_finds(data_dir, photo_name, kind, finder):
     # Outside the halves the stress test samples: Image18 at JPEG quality 10 loses a cluster
     # of 13 candidates to the blocks; its holes are filled from the best-surrounded inward.
@@ -193,11 +196,12 @@ def test_stressed_bouguet_photographs_opencv_finds(data_dir, photo_name, kind, f
     inner = SETS["bouguet"][2]
     path = next(p for p in files("bouguet") if p.name == photo_name)
     classic, sb = opencv(path, inner, kind)
-    assert (classic if finder == "classic" else sb) is not None     # the premise: OpenCV finds it
+    assert (classic if finder == "classic" else sb) is not None  # the premise: OpenCV finds it
     xi = ours(path, inner, kind)
     assert not isinstance(xi, str), xi
-    check_no_wrong_corner(xi, opencv(path, inner), inner, max(photo(path, kind).shape),
-                          {"jpeg10": 2.0, "blur3": 3.0}[kind])
+    check_no_wrong_corner(
+        xi, opencv(path, inner), inner, max(photo(path, kind).shape), {"jpeg10": 2.0, "blur3": 3.0}[kind]
+    )
 
 
 @pytest.mark.parametrize("name", ["bouguet", "stereo"])
@@ -212,13 +216,19 @@ def test_calibration_rms_no_higher_than_opencvs(data_dir, name):
         if isinstance(xi, str) or ref is None:
             continue
         if name == "bouguet" and sb is None:
-            continue                      # the classic detector's Bouguet corners are several px off
+            continue  # the classic detector's Bouguet corners are several px off
         mine.append(xi)
         theirs.append(ref)
     assert len(mine) >= 10
     res = calibrate_views(W, np.array(mine))
     size = photo(files(name)[0]).shape[::-1]
     obj = [W.astype(np.float32)] * len(theirs)
-    rms_cv, *_ = cv2.calibrateCamera(obj, [t.astype(np.float32) for t in theirs], size, None, None,
-                                     flags=cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST)
+    rms_cv, *_ = cv2.calibrateCamera(
+        obj,
+        [t.astype(np.float32) for t in theirs],
+        size,
+        None,
+        None,
+        flags=cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
+    )
     assert res.rms <= rms_cv * 1.001, (res.rms, rms_cv)

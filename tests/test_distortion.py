@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 from camcourse.distortion import distort, max_radius, radial_factor, undistort
 
 FAST = settings(max_examples=80, deadline=None)
-K_STRONG = (-0.35, 0.12)   # strong barrel distortion, monotonic at every radius
+K_STRONG = (-0.35, 0.12)  # strong barrel distortion, monotonic at every radius
 
 
 def closed_form_distort(x, k1, k2):
@@ -55,6 +55,7 @@ def scanned_max_radius(k1, k2, r_top):
 
 
 # ------------------------------------------------------------------ the forward map
+
 
 def test_radial_factor_closed_form():
     r = np.linspace(0, 2, 21)
@@ -93,6 +94,7 @@ def test_distort_centre_and_zero_k():
 
 
 # ------------------------------------------------------------------------ the inverse
+
 
 @st.composite
 def lens_and_points(draw):
@@ -149,7 +151,7 @@ def test_ours_converges_where_opencv_default_stops_early():
     err_cv = np.abs(cv_default - x).max()
     err_cv_iterated = np.abs(cv_iterated - x).max()
     err_ours = np.abs(ours - x).max()
-    assert 1e-4 < err_cv < 1e-3, err_cv            # ~2.7e-4 canonical units, ~0.13 px here
+    assert 1e-4 < err_cv < 1e-3, err_cv  # ~2.7e-4 canonical units, ~0.13 px here
     assert err_cv_iterated < 1e-14, err_cv_iterated  # the same problem, iterated: no setup error
     assert err_ours < 1e-14, err_ours
 
@@ -165,8 +167,9 @@ def test_undistort_points_at_the_centre():
 def test_undistort_tiny_radius_is_relatively_accurate():
     x = np.array([[1e-300, -2e-300], [3e-160, 1e-160], [1e-8, 0.0]])
     for method in ("newton", "brent"):
-        np.testing.assert_allclose(undistort(closed_form_distort(x, *K_STRONG), K_STRONG, method=method), x,
-                                   rtol=1e-15, atol=0)
+        np.testing.assert_allclose(
+            undistort(closed_form_distort(x, *K_STRONG), K_STRONG, method=method), x, rtol=1e-15, atol=0
+        )
 
 
 def test_undistort_no_distortion_is_identity():
@@ -192,6 +195,7 @@ def test_broadcasting(lead, method):
 
 # --------------------------------------------------------- where the inverse is unique
 
+
 @pytest.mark.parametrize("k1", [-0.05, -0.2, -0.3, -1 / 3, -0.5, -1.0])
 def test_max_radius_closed_form_k2_zero(k1):
     assert max_radius((k1, 0.0)) == pytest.approx(1 / math.sqrt(-3 * k1), rel=1e-14)
@@ -208,14 +212,17 @@ def test_max_radius_closed_form_k2_nonzero(k):
     assert np.all(1 + 3 * k1 * r**2 + 5 * k2 * r**4 > 0)
 
 
-@pytest.mark.parametrize("k, expected", [
-    ((-0.5, 5e-324), 1 / math.sqrt(1.5)),       # k2 subnormal: as if k2 = 0
-    ((-0.5, 1e-300), 1 / math.sqrt(1.5)),
-    ((-0.5, -1e-300), 1 / math.sqrt(1.5)),
-    ((-1e-300, 0.0), 1 / math.sqrt(3e-300)),    # a huge but finite radius
-    ((0.0, -1e300), (1 / 5e300) ** 0.25),
-    ((0.5, 1e-300), math.inf),
-])
+@pytest.mark.parametrize(
+    "k, expected",
+    [
+        ((-0.5, 5e-324), 1 / math.sqrt(1.5)),  # k2 subnormal: as if k2 = 0
+        ((-0.5, 1e-300), 1 / math.sqrt(1.5)),
+        ((-0.5, -1e-300), 1 / math.sqrt(1.5)),
+        ((-1e-300, 0.0), 1 / math.sqrt(3e-300)),  # a huge but finite radius
+        ((0.0, -1e300), (1 / 5e300) ** 0.25),
+        ((0.5, 1e-300), math.inf),
+    ],
+)
 def test_max_radius_extreme_coefficients(k, expected):
     assert max_radius(k) == pytest.approx(expected, rel=1e-14)
 
@@ -264,15 +271,19 @@ def test_beyond_limit_message_gives_the_valid_radius():
 
 # ------------------------------------------------------------------------ bad input
 
+
 @pytest.mark.parametrize("func", [distort, undistort])
-@pytest.mark.parametrize("k, match", [
-    ((0.1,), r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(1,\)"),
-    ((0.1, 0.0, 0.0), r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(3,\)"),
-    (0.1, r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(\)"),
-    ([[0.1, 0.0]], r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(1, 2\)"),
-    ((np.nan, 0.0), r"k must be finite"),
-    (("a", "b"), r"k must be a numeric array"),
-])
+@pytest.mark.parametrize(
+    "k, match",
+    [
+        ((0.1,), r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(1,\)"),
+        ((0.1, 0.0, 0.0), r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(3,\)"),
+        (0.1, r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(\)"),
+        ([[0.1, 0.0]], r"k must have shape \(2,\) as \(k1, k2\) or \(5,\) as \(k1, k2, p1, p2, k3\), got \(1, 2\)"),
+        ((np.nan, 0.0), r"k must be finite"),
+        (("a", "b"), r"k must be a numeric array"),
+    ],
+)
 def test_bad_k(func, k, match):
     with pytest.raises(ValueError, match=match):
         func([[0.1, 0.2]], k)
@@ -288,13 +299,16 @@ def test_bad_k_in_radial_factor_and_max_radius():
 
 
 @pytest.mark.parametrize("func, name", [(distort, "x"), (undistort, "y")])
-@pytest.mark.parametrize("points, match", [
-    ([0.1, 0.2, 0.3], r"must have shape \(\.\.\., 2\), got \(3,\)"),
-    (np.zeros((4, 3)), r"must have shape \(\.\.\., 2\), got \(4, 3\)"),
-    (0.5, r"must have shape \(\.\.\., 2\), got \(\)"),
-    ([[0.1, np.nan]], r"must be finite, got 1 NaN or inf"),
-    ([["a", "b"]], r"must be a numeric array"),
-])
+@pytest.mark.parametrize(
+    "points, match",
+    [
+        ([0.1, 0.2, 0.3], r"must have shape \(\.\.\., 2\), got \(3,\)"),
+        (np.zeros((4, 3)), r"must have shape \(\.\.\., 2\), got \(4, 3\)"),
+        (0.5, r"must have shape \(\.\.\., 2\), got \(\)"),
+        ([[0.1, np.nan]], r"must be finite, got 1 NaN or inf"),
+        ([["a", "b"]], r"must be a numeric array"),
+    ],
+)
 def test_bad_points(func, name, points, match):
     with pytest.raises(ValueError, match=rf"^{name} {match}"):
         func(points, K_STRONG)
@@ -306,13 +320,16 @@ def test_bad_method_name(method):
         undistort([[0.1, 0.2]], K_STRONG, method=method)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"tol": 0.0}, r"tol must be > 0"),
-    ({"tol": -1e-3}, r"tol must be > 0"),
-    ({"tol": np.nan}, r"tol must be finite"),
-    ({"max_iterations": 0}, r"max_iterations must be an integer >= 1, got 0"),
-    ({"max_iterations": 2.5}, r"max_iterations must be an integer >= 1, got 2\.5"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"tol": 0.0}, r"tol must be > 0"),
+        ({"tol": -1e-3}, r"tol must be > 0"),
+        ({"tol": np.nan}, r"tol must be finite"),
+        ({"max_iterations": 0}, r"max_iterations must be an integer >= 1, got 0"),
+        ({"max_iterations": 2.5}, r"max_iterations must be an integer >= 1, got 2\.5"),
+    ],
+)
 def test_bad_tolerances(kwargs, match):
     with pytest.raises(ValueError, match=match):
         undistort([[0.1, 0.2]], K_STRONG, **kwargs)
@@ -325,6 +342,7 @@ def test_tol_must_be_a_scalar():
 
 
 # ------------------------------------------------------------------------ the fold, to the ulp
+
 
 def test_undistort_accepts_points_distorted_from_just_inside_the_fold():
     # max_radius((-0.5, 0.1)) is exactly 1; distort() just inside it rounds to within ulps of g(1).
@@ -358,9 +376,10 @@ def reference_distort5(x, k):
     out = []
     for a, b in np.asarray(x, float):
         r2 = a * a + b * b
-        radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
-        out.append([a * radial + 2 * p1 * a * b + p2 * (r2 + 2 * a * a),
-                    b * radial + p1 * (r2 + 2 * b * b) + 2 * p2 * a * b])
+        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+        out.append(
+            [a * radial + 2 * p1 * a * b + p2 * (r2 + 2 * a * a), b * radial + p1 * (r2 + 2 * b * b) + 2 * p2 * a * b]
+        )
     return np.array(out)
 
 

@@ -50,9 +50,10 @@ def hidden_failures(qid: str, func, seed: int) -> list:
     failed = []
     for case in q.cases(True, seed):
         try:
-            got = normalize_output(func(*[a.copy() if isinstance(a, np.ndarray) else a for a in case.args]),
-                                   q.n_outputs, q.output_names)
-        except Exception as exc:     # a wrong answer may also crash: that is a failure too
+            got = normalize_output(
+                func(*[a.copy() if isinstance(a, np.ndarray) else a for a in case.args]), q.n_outputs, q.output_names
+            )
+        except Exception as exc:  # a wrong answer may also crash: that is a failure too
             failed.append((case.label, f"raised {type(exc).__name__}: {exc}"))
             continue
         msg = q.compare(q.expected(case), got, case)
@@ -62,6 +63,7 @@ def hidden_failures(qid: str, func, seed: int) -> list:
 
 
 # --- the wrong answers ----------------------------------------------------------------------------------
+
 
 def _hat(v):
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
@@ -89,6 +91,7 @@ def _fd_jacobian(h, central=True, relative=True):
             else:
                 cols.append((res(p + d, W, xi) - res(p, W, xi)) / step)
         return np.column_stack(cols)
+
     return jac
 
 
@@ -114,8 +117,7 @@ def _unpack_no_sign_fix(q):
     return U @ Vt, np.linalg.solve(-B, a), pi, s
 
 
-def _pixel(poisson=True, clip_before_noise=False, rounding=True, fixed_seed=False, two_valued=False,
-           no_dark=False):
+def _pixel(poisson=True, clip_before_noise=False, rounding=True, fixed_seed=False, two_valued=False, no_dark=False):
     def simulate(flux, t, dark, read_noise, gain, full_well, n, seed):
         rng = np.random.default_rng(0 if fixed_seed else seed)
         lam = (flux + (0.0 if no_dark else dark)) * t
@@ -129,6 +131,7 @@ def _pixel(poisson=True, clip_before_noise=False, rounding=True, fixed_seed=Fals
         e = e + rng.normal(0.0, read_noise, size=n)
         dn = gain * e if clip_before_noise else np.minimum(gain * e, gain * full_well)
         return np.maximum(np.rint(dn), 0.0) if rounding else dn
+
     return simulate
 
 
@@ -136,6 +139,7 @@ def _pixel_global():
     def simulate(flux, t, dark, read_noise, gain, full_well, n, seed):
         e = np.random.poisson((flux + dark) * t, size=n) + np.random.normal(0.0, read_noise, size=n)
         return np.maximum(np.rint(np.minimum(gain * e, gain * full_well)), 0.0)
+
     return simulate
 
 
@@ -148,22 +152,23 @@ def _homography_unnormalized(ab, xi):
 
 
 def _bias_wrong_conic(H, radius):
-    C = H @ np.diag([1.0, 1.0, -radius**2]) @ H.T        # transforms a conic like a dual conic
+    C = H @ np.diag([1.0, 1.0, -(radius**2)]) @ H.T  # transforms a conic like a dual conic
     return -np.linalg.solve(C[:2, :2], C[:2, 2]) - H[:2, 2] / H[2, 2]
 
 
 def _bias_not_dehomogenized(H, radius):
     Hinv = np.linalg.inv(H)
-    C = Hinv.T @ np.diag([1.0, 1.0, -radius**2]) @ Hinv
+    C = Hinv.T @ np.diag([1.0, 1.0, -(radius**2)]) @ Hinv
     return -np.linalg.solve(C[:2, :2], C[:2, 2]) - H[:2, 2]
 
 
 def _saddle_no_cross_term(patch):
     h = patch.shape[0] // 2
-    y, x = np.mgrid[-h:h + 1, -h:h + 1]
+    y, x = np.mgrid[-h : h + 1, -h : h + 1]
     x, y = x.ravel().astype(float), y.ravel().astype(float)
-    a, c, d, e, _ = np.linalg.lstsq(np.column_stack([x * x, y * y, x, y, np.ones_like(x)]),
-                                    patch.ravel(), rcond=None)[0]
+    a, c, d, e, _ = np.linalg.lstsq(np.column_stack([x * x, y * y, x, y, np.ones_like(x)]), patch.ravel(), rcond=None)[
+        0
+    ]
     return np.array([-d / (2 * a), -e / (2 * c)])
 
 
@@ -195,7 +200,7 @@ def _canonical_no_axis_flip(r):
         return r
     u = r / th
     th = th % (2 * np.pi)
-    return (2 * np.pi - th) * u if th > np.pi else th * u     # the angle wrapped, the axis not flipped
+    return (2 * np.pi - th) * u if th > np.pi else th * u  # the angle wrapped, the axis not flipped
 
 
 def _mosaic_column_major(rgb, pattern):
@@ -223,116 +228,190 @@ def _dof_approx_H(f, n, s, c):
 
 
 WRONG = {
-    "f_number": {"a / f": lambda f, a: a / f, "f * a": lambda f, a: f * a,
-                 "constant 4": lambda f, a: 4.0},
-    "exposure_ratio": {"ratio of f-numbers, not areas": lambda a, b: b / a,
-                       "inverted": lambda a, b: (a / b) ** 2, "stops, not a ratio": lambda a, b: 2 * np.log2(b / a)},
+    "f_number": {"a / f": lambda f, a: a / f, "f * a": lambda f, a: f * a, "constant 4": lambda f, a: 4.0},
+    "exposure_ratio": {
+        "ratio of f-numbers, not areas": lambda a, b: b / a,
+        "inverted": lambda a, b: (a / b) ** 2,
+        "stops, not a ratio": lambda a, b: 2 * np.log2(b / a),
+    },
     "circle_of_confusion": {
         "no abs (negative in front)": lambda f, n, s, d: (f / n) * (1 - (1 / (1 / f - 1 / s)) / (1 / (1 / f - 1 / d))),
         "aperture f*n": lambda f, n, s, d: sol("circle_of_confusion")(f, 1 / n, s, d),
         "far-object approximation f^2/(n s) |d-s|/d": lambda f, n, s, d: f * f / (n * s) * abs(d - s) / d,
     },
-    "depth_of_field": {"H without + f": _dof_approx_H,
-                       "near and far swapped": lambda *a: sol("depth_of_field")(*a)[::-1]},
-    "hyperfocal_distance": {"H without + f": lambda f, n, c: f * f / (n * c),
-                   "H = f^2 / (n c) - f": lambda f, n, c: f * f / (n * c) - f,
-                   "H = f / (n c)": lambda f, n, c: f / (n * c)},
-    "airy_diameter": {"radius 1.22 lambda n": lambda n, lam: 1.22 * lam * n,
-                      "wavelength taken as nm": lambda n, lam: 2.44 * lam * 1e-6 * n,
-                      "1.22 lambda / n": lambda n, lam: 1.22 * lam / n},
+    "depth_of_field": {
+        "H without + f": _dof_approx_H,
+        "near and far swapped": lambda *a: sol("depth_of_field")(*a)[::-1],
+    },
+    "hyperfocal_distance": {
+        "H without + f": lambda f, n, c: f * f / (n * c),
+        "H = f^2 / (n c) - f": lambda f, n, c: f * f / (n * c) - f,
+        "H = f / (n c)": lambda f, n, c: f / (n * c),
+    },
+    "airy_diameter": {
+        "radius 1.22 lambda n": lambda n, lam: 1.22 * lam * n,
+        "wavelength taken as nm": lambda n, lam: 2.44 * lam * 1e-6 * n,
+        "1.22 lambda / n": lambda n, lam: 1.22 * lam / n,
+    },
     "skew": {"transposed": lambda v: _hat(v).T, "I + [v]x": lambda v: np.eye(3) + _hat(v)},
-    "rodrigues": {"transposed": lambda r: _rodrigues(r).T, "minus sin": lambda r: _rodrigues(-np.asarray(r)),
-                  "no (1 - cos) u u^T": lambda r: _rodrigues(r) - (1 - np.cos(np.linalg.norm(r))) * (
-                      np.outer(r, r) / max(np.linalg.norm(r), 1e-300) ** 2)},
-    "rotvec_from_matrix": {"arccos without the sign": lambda R: np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
-                           * np.array([1.0, 0.0, 0.0]),
-                           "negated": lambda R: -sol("rotvec_from_matrix")(R),
-                           "from R^T": lambda R: sol("rotvec_from_matrix")(R.T)},
-    "project": {"(W + t)": lambda W, R, t, pi, s, k: sol("project")(W, R, -t, pi, s, k),
-                "R^T": lambda W, R, t, pi, s, k: sol("project")(W, R.T, t, pi, s, k),
-                "no distortion": lambda W, R, t, pi, s, k: sol("project")(W, R, t, pi, s, np.zeros(2)),
-                "(row, col) swapped": lambda W, R, t, pi, s, k: sol("project")(W, R, t, pi, s, k)[:, ::-1]},
-    "opencv_tvec": {"the camera centre": lambda R, t: np.asarray(t, dtype=float), "-R^T t": lambda R, t: -R.T @ t,
-                    "+R t": lambda R, t: R @ t},
-    "distort": {"k1 r + k2 r^2 (radius, not squared)": lambda x, k: x * (1 + k[0] * np.linalg.norm(x, axis=1)[:, None]
-                                                                         + k[1] * np.linalg.norm(x, axis=1)[:, None] ** 2),
-                "divides": lambda x, k: x / (1 + k[0] * np.sum(x**2, 1)[:, None] + k[1] * np.sum(x**2, 1)[:, None] ** 2)},
-    "undistort_newton": {"one fixed-point step": lambda y, k: y / (1 + k[0] * np.sum(y**2, 1)[:, None] + k[1] * np.sum(y**2, 1)[:, None] ** 2),
-                  "distort instead": lambda y, k: sol("distort")(y, k),
-                  "first-order inverse y (1 - k1 r^2)": lambda y, k: y * (1 - k[0] * np.sum(y**2, 1)[:, None])},
-    "fold_radius": {"root of 1 + k1 r^2 (collapse, not fold)": lambda k1, k2: 1 / np.sqrt(-k1) if k1 < 0 else np.inf,
-                    "ignores k2": lambda k1, k2: 1 / np.sqrt(-3 * k1) if k1 < 0 else np.inf,
-                    "returns r^2": lambda k1, k2: sol("fold_radius")(k1, k2) ** 2,
-                    "constant 1": lambda k1, k2: 1.0},
-    "to_canonical": {"divide then subtract": lambda xi, pi, s, k: sol("undistort_newton")(xi / s - pi, k),
-                     "no undistortion": lambda xi, pi, s, k: (xi - pi) / s,
-                     "distorts": lambda xi, pi, s, k: sol("distort")((xi - pi) / s, k),
-                     "(row, col) swapped": lambda xi, pi, s, k: sol("to_canonical")(xi[:, ::-1], pi, s, k)},
-    "dlt_matrix": {"rows grouped": lambda W, xi: np.vstack([sol("dlt_matrix")(W, xi)[0::2], sol("dlt_matrix")(W, xi)[1::2]]),
-                   "+xi instead of -xi": lambda W, xi: np.abs(sol("dlt_matrix")(W, xi)),
-                   "transposed": lambda W, xi: sol("dlt_matrix")(W, xi).T},
-    "dlt_solve": {"largest singular value": lambda Q: np.linalg.svd(Q)[2][0],
-                  "left singular vector": lambda Q: np.linalg.svd(Q)[0][:12, -1],
-                  "eigenvector of Q^T Q, first": lambda Q: np.linalg.eigh(Q.T @ Q)[1][:, -1]},
-    "unpack_dlt": {"no SVD orthogonalization": _unpack_no_orthogonalization, "no det R sign fix": _unpack_no_sign_fix,
-                   "R transposed": lambda q: (sol("unpack_dlt")(q)[0].T,) + tuple(sol("unpack_dlt")(q)[1:]),
-                   "t = -R t (the translation, not the centre)": lambda q: (
-                       sol("unpack_dlt")(q)[0], -sol("unpack_dlt")(q)[0] @ sol("unpack_dlt")(q)[1],
-                       sol("unpack_dlt")(q)[2], sol("unpack_dlt")(q)[3])},
-    "residual": {"measurement minus model": lambda p, W, xi: -sol("residual")(p, W, xi),
-                 "grouped u then v": lambda p, W, xi: sol("residual")(p, W, xi).reshape(-1, 2).T.ravel(),
-                 "squared": lambda p, W, xi: sol("residual")(p, W, xi) ** 2},
-    "jacobian": {"central differences, h = 1e-6 |p|": _fd_jacobian(1e-6),
-                 "central differences, h = 1e-7": _fd_jacobian(1e-7, relative=False),
-                 "central differences, h = 1e-5 |p|": _fd_jacobian(1e-5),
-                 "forward differences, h = 1e-8": _fd_jacobian(1e-8, central=False, relative=False),
-                 "wrong sign": lambda p, W, xi: -sol("jacobian")(p, W, xi),
-                 "no distortion in d/dt": lambda p, W, xi: sol("jacobian")(np.r_[p[:10], 0.0, 0.0], W, xi)},
-    "lm_step": {"lam * I (Levenberg)": lambda J, e, lam: np.linalg.solve(J.T @ J + lam * np.eye(12), -J.T @ e),
-                "uphill (+J^T e)": lambda J, e, lam: -sol("lm_step")(J, e, lam),
-                "no damping": lambda J, e, lam: sol("lm_step")(J, e, 0.0),
-                "gradient step": lambda J, e, lam: -J.T @ e / (1 + lam)},
-    "canonical_rotvec": {"-r at |r| = pi always": _canonical_always_flip,
-                         "angle wrapped, axis not flipped": _canonical_no_axis_flip,
-                         "unchanged": lambda r: np.asarray(r, dtype=float)},
-    "gamma_correct": {"gamma instead of 1/gamma": _gamma_exponent_gamma,
-              "no clipping": lambda v, g, vm: vm * (np.asarray(v) / vm) ** (1 / g),
-              "not scaled by v_max": lambda v, g, vm: np.clip(v, 0, vm) ** (1 / g)},
-    "simulate_pixel": {"Gaussian shot noise": _pixel(poisson=False),
-                    "clips electrons before the read noise": _pixel(clip_before_noise=True),
-                    "no rounding": _pixel(rounding=False),
-                    "two-valued array with the model's moments": _pixel(two_valued=True),
-                    "no dark current": _pixel(no_dark=True),
-                    "ignores the seed (fixed seed 0)": _pixel(fixed_seed=True),
-                    "global np.random state, not the seed": _pixel_global()},
-    "ptc_gain": {"mean against variance (1/K)": lambda m, v: (np.polyfit(v, m, 1)[0], 1.0),
-                 "line through the origin": lambda m, v: (m @ v / (m @ m), 0.0),
-                 "average of var/mean": lambda m, v: (np.mean(v / m), 0.0),
-                 "read noise in DN": lambda m, v: (np.polyfit(m, v, 1)[0], np.sqrt(np.polyfit(m, v, 1)[1]))},
-    "exposure_for_snr": {"no read noise": lambda snr, F, D, r: snr**2 * (F + D) / F**2,
-                         "dark current as signal": lambda snr, F, D, r: sol("exposure_for_snr")(snr, F + D, 0.0, r),
-                         "SNR not squared": lambda snr, F, D, r: snr * (F + D) / F**2,
-                         "the other root": lambda snr, F, D, r: abs(
-                             (snr**2 * (F + D) - np.sqrt((snr**2 * (F + D)) ** 2 + 4 * F**2 * snr**2 * r**2)) / (2 * F**2))},
-    "bayer_mosaic": {"pattern read column by column": _mosaic_column_major,
-                     "B, G, R channel order": lambda rgb, p: sol("bayer_mosaic")(rgb[..., ::-1], p),
-                     "grey average": lambda rgb, p: rgb.mean(axis=2)},
-    "demosaic_bilinear": {"missing samples left at zero": lambda raw, p: sol("bayer_mosaic")(
-                     np.ones(raw.shape + (3,)), p)[..., None] * 0 + _masked(raw, p),
-                 "channels first": lambda raw, p: np.moveaxis(sol("demosaic_bilinear")(raw, p), 2, 0),
-                 "pattern transposed": lambda raw, p: sol("demosaic_bilinear")(raw, p[0] + p[2] + p[1] + p[3])},
-    "homography": {"no normalization": _homography_unnormalized,
-                   "transposed": lambda ab, xi: sol("homography")(ab, xi).T,
-                   "inverse (image to plane)": lambda ab, xi: np.linalg.inv(sol("homography")(ab, xi))},
-    "circle_centre_bias": {"H C H^T": _bias_wrong_conic, "not dehomogenized": _bias_not_dehomogenized,
-                    "projected minus ellipse": lambda H, r: -sol("circle_centre_bias")(H, r),
-                    "zero (no bias)": lambda H, r: np.zeros(2)},
-    "saddle_point": {"(row, col) swapped": lambda p: sol("saddle_point")(p)[::-1],
-                     "no cross term": _saddle_no_cross_term,
-                     "the brightest pixel": lambda p: np.array(np.unravel_index(np.argmax(p), p.shape)[::-1], float)
-                     - p.shape[0] // 2},
-    "zhang_intrinsics": {"rows of H instead of columns": _zhang_rows_of_H, "s squared": _zhang_s_squared,
-                         "pi swapped": lambda Hs: (sol("zhang_intrinsics")(Hs)[0][::-1], sol("zhang_intrinsics")(Hs)[1])},
+    "rodrigues": {
+        "transposed": lambda r: _rodrigues(r).T,
+        "minus sin": lambda r: _rodrigues(-np.asarray(r)),
+        "no (1 - cos) u u^T": lambda r: (
+            _rodrigues(r) - (1 - np.cos(np.linalg.norm(r))) * (np.outer(r, r) / max(np.linalg.norm(r), 1e-300) ** 2)
+        ),
+    },
+    "rotvec_from_matrix": {
+        "arccos without the sign": lambda R: (
+            np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)) * np.array([1.0, 0.0, 0.0])
+        ),
+        "negated": lambda R: -sol("rotvec_from_matrix")(R),
+        "from R^T": lambda R: sol("rotvec_from_matrix")(R.T),
+    },
+    "project": {
+        "(W + t)": lambda W, R, t, pi, s, k: sol("project")(W, R, -t, pi, s, k),
+        "R^T": lambda W, R, t, pi, s, k: sol("project")(W, R.T, t, pi, s, k),
+        "no distortion": lambda W, R, t, pi, s, k: sol("project")(W, R, t, pi, s, np.zeros(2)),
+        "(row, col) swapped": lambda W, R, t, pi, s, k: sol("project")(W, R, t, pi, s, k)[:, ::-1],
+    },
+    "opencv_tvec": {
+        "the camera centre": lambda R, t: np.asarray(t, dtype=float),
+        "-R^T t": lambda R, t: -R.T @ t,
+        "+R t": lambda R, t: R @ t,
+    },
+    "distort": {
+        "k1 r + k2 r^2 (radius, not squared)": lambda x, k: (
+            x * (1 + k[0] * np.linalg.norm(x, axis=1)[:, None] + k[1] * np.linalg.norm(x, axis=1)[:, None] ** 2)
+        ),
+        "divides": lambda x, k: x / (1 + k[0] * np.sum(x**2, 1)[:, None] + k[1] * np.sum(x**2, 1)[:, None] ** 2),
+    },
+    "undistort_newton": {
+        "one fixed-point step": lambda y, k: (
+            y / (1 + k[0] * np.sum(y**2, 1)[:, None] + k[1] * np.sum(y**2, 1)[:, None] ** 2)
+        ),
+        "distort instead": lambda y, k: sol("distort")(y, k),
+        "first-order inverse y (1 - k1 r^2)": lambda y, k: y * (1 - k[0] * np.sum(y**2, 1)[:, None]),
+    },
+    "fold_radius": {
+        "root of 1 + k1 r^2 (collapse, not fold)": lambda k1, k2: 1 / np.sqrt(-k1) if k1 < 0 else np.inf,
+        "ignores k2": lambda k1, k2: 1 / np.sqrt(-3 * k1) if k1 < 0 else np.inf,
+        "returns r^2": lambda k1, k2: sol("fold_radius")(k1, k2) ** 2,
+        "constant 1": lambda k1, k2: 1.0,
+    },
+    "to_canonical": {
+        "divide then subtract": lambda xi, pi, s, k: sol("undistort_newton")(xi / s - pi, k),
+        "no undistortion": lambda xi, pi, s, k: (xi - pi) / s,
+        "distorts": lambda xi, pi, s, k: sol("distort")((xi - pi) / s, k),
+        "(row, col) swapped": lambda xi, pi, s, k: sol("to_canonical")(xi[:, ::-1], pi, s, k),
+    },
+    "dlt_matrix": {
+        "rows grouped": lambda W, xi: np.vstack([sol("dlt_matrix")(W, xi)[0::2], sol("dlt_matrix")(W, xi)[1::2]]),
+        "+xi instead of -xi": lambda W, xi: np.abs(sol("dlt_matrix")(W, xi)),
+        "transposed": lambda W, xi: sol("dlt_matrix")(W, xi).T,
+    },
+    "dlt_solve": {
+        "largest singular value": lambda Q: np.linalg.svd(Q)[2][0],
+        "left singular vector": lambda Q: np.linalg.svd(Q)[0][:12, -1],
+        "eigenvector of Q^T Q, first": lambda Q: np.linalg.eigh(Q.T @ Q)[1][:, -1],
+    },
+    "unpack_dlt": {
+        "no SVD orthogonalization": _unpack_no_orthogonalization,
+        "no det R sign fix": _unpack_no_sign_fix,
+        "R transposed": lambda q: (sol("unpack_dlt")(q)[0].T,) + tuple(sol("unpack_dlt")(q)[1:]),
+        "t = -R t (the translation, not the centre)": lambda q: (
+            sol("unpack_dlt")(q)[0],
+            -sol("unpack_dlt")(q)[0] @ sol("unpack_dlt")(q)[1],
+            sol("unpack_dlt")(q)[2],
+            sol("unpack_dlt")(q)[3],
+        ),
+    },
+    "residual": {
+        "measurement minus model": lambda p, W, xi: -sol("residual")(p, W, xi),
+        "grouped u then v": lambda p, W, xi: sol("residual")(p, W, xi).reshape(-1, 2).T.ravel(),
+        "squared": lambda p, W, xi: sol("residual")(p, W, xi) ** 2,
+    },
+    "jacobian": {
+        "central differences, h = 1e-6 |p|": _fd_jacobian(1e-6),
+        "central differences, h = 1e-7": _fd_jacobian(1e-7, relative=False),
+        "central differences, h = 1e-5 |p|": _fd_jacobian(1e-5),
+        "forward differences, h = 1e-8": _fd_jacobian(1e-8, central=False, relative=False),
+        "wrong sign": lambda p, W, xi: -sol("jacobian")(p, W, xi),
+        "no distortion in d/dt": lambda p, W, xi: sol("jacobian")(np.r_[p[:10], 0.0, 0.0], W, xi),
+    },
+    "lm_step": {
+        "lam * I (Levenberg)": lambda J, e, lam: np.linalg.solve(J.T @ J + lam * np.eye(12), -J.T @ e),
+        "uphill (+J^T e)": lambda J, e, lam: -sol("lm_step")(J, e, lam),
+        "no damping": lambda J, e, lam: sol("lm_step")(J, e, 0.0),
+        "gradient step": lambda J, e, lam: -J.T @ e / (1 + lam),
+    },
+    "canonical_rotvec": {
+        "-r at |r| = pi always": _canonical_always_flip,
+        "angle wrapped, axis not flipped": _canonical_no_axis_flip,
+        "unchanged": lambda r: np.asarray(r, dtype=float),
+    },
+    "gamma_correct": {
+        "gamma instead of 1/gamma": _gamma_exponent_gamma,
+        "no clipping": lambda v, g, vm: vm * (np.asarray(v) / vm) ** (1 / g),
+        "not scaled by v_max": lambda v, g, vm: np.clip(v, 0, vm) ** (1 / g),
+    },
+    "simulate_pixel": {
+        "Gaussian shot noise": _pixel(poisson=False),
+        "clips electrons before the read noise": _pixel(clip_before_noise=True),
+        "no rounding": _pixel(rounding=False),
+        "two-valued array with the model's moments": _pixel(two_valued=True),
+        "no dark current": _pixel(no_dark=True),
+        "ignores the seed (fixed seed 0)": _pixel(fixed_seed=True),
+        "global np.random state, not the seed": _pixel_global(),
+    },
+    "ptc_gain": {
+        "mean against variance (1/K)": lambda m, v: (np.polyfit(v, m, 1)[0], 1.0),
+        "line through the origin": lambda m, v: (m @ v / (m @ m), 0.0),
+        "average of var/mean": lambda m, v: (np.mean(v / m), 0.0),
+        "read noise in DN": lambda m, v: (np.polyfit(m, v, 1)[0], np.sqrt(np.polyfit(m, v, 1)[1])),
+    },
+    "exposure_for_snr": {
+        "no read noise": lambda snr, F, D, r: snr**2 * (F + D) / F**2,
+        "dark current as signal": lambda snr, F, D, r: sol("exposure_for_snr")(snr, F + D, 0.0, r),
+        "SNR not squared": lambda snr, F, D, r: snr * (F + D) / F**2,
+        "the other root": lambda snr, F, D, r: abs(
+            (snr**2 * (F + D) - np.sqrt((snr**2 * (F + D)) ** 2 + 4 * F**2 * snr**2 * r**2)) / (2 * F**2)
+        ),
+    },
+    "bayer_mosaic": {
+        "pattern read column by column": _mosaic_column_major,
+        "B, G, R channel order": lambda rgb, p: sol("bayer_mosaic")(rgb[..., ::-1], p),
+        "grey average": lambda rgb, p: rgb.mean(axis=2),
+    },
+    "demosaic_bilinear": {
+        "missing samples left at zero": lambda raw, p: (
+            sol("bayer_mosaic")(np.ones(raw.shape + (3,)), p)[..., None] * 0 + _masked(raw, p)
+        ),
+        "channels first": lambda raw, p: np.moveaxis(sol("demosaic_bilinear")(raw, p), 2, 0),
+        "pattern transposed": lambda raw, p: sol("demosaic_bilinear")(raw, p[0] + p[2] + p[1] + p[3]),
+    },
+    "homography": {
+        "no normalization": _homography_unnormalized,
+        "transposed": lambda ab, xi: sol("homography")(ab, xi).T,
+        "inverse (image to plane)": lambda ab, xi: np.linalg.inv(sol("homography")(ab, xi)),
+    },
+    "circle_centre_bias": {
+        "H C H^T": _bias_wrong_conic,
+        "not dehomogenized": _bias_not_dehomogenized,
+        "projected minus ellipse": lambda H, r: -sol("circle_centre_bias")(H, r),
+        "zero (no bias)": lambda H, r: np.zeros(2),
+    },
+    "saddle_point": {
+        "(row, col) swapped": lambda p: sol("saddle_point")(p)[::-1],
+        "no cross term": _saddle_no_cross_term,
+        "the brightest pixel": lambda p: (
+            np.array(np.unravel_index(np.argmax(p), p.shape)[::-1], float) - p.shape[0] // 2
+        ),
+    },
+    "zhang_intrinsics": {
+        "rows of H instead of columns": _zhang_rows_of_H,
+        "s squared": _zhang_s_squared,
+        "pi swapped": lambda Hs: (sol("zhang_intrinsics")(Hs)[0][::-1], sol("zhang_intrinsics")(Hs)[1]),
+    },
 }
 
 CHOICE_QUESTIONS = sorted(q.id for q in QUESTIONS.values() if q.public_compare is not None)
@@ -416,6 +495,7 @@ def test_finite_differences_fail_only_near_the_camera():
 
 # --- the course's structure -------------------------------------------------------------------------------
 
+
 def test_every_lecture_has_graded_questions():
     points: dict = {}
     for q in QUESTIONS.values():
@@ -434,8 +514,11 @@ def test_written_answers_are_marked_and_released_blank():
     for exercise in EXERCISES:
         src = nbformat.read(SOURCES / f"{exercise}.ipynb", as_version=4)
         stu = nbformat.read(STUDENT / f"{exercise}.ipynb", as_version=4)
-        marks = lambda nb: {c.metadata["camcourse"]["written"]: (c.metadata["camcourse"]["points"], c.source)
-                            for c in nb.cells if c.cell_type == "markdown" and "written" in c.metadata.get("camcourse", {})}
+        marks = lambda nb: {
+            c.metadata["camcourse"]["written"]: (c.metadata["camcourse"]["points"], c.source)
+            for c in nb.cells
+            if c.cell_type == "markdown" and "written" in c.metadata.get("camcourse", {})
+        }
         wanted = {w.id: w.points for w in written_for(exercise)}
         assert {k: v[0] for k, v in marks(src).items()} == wanted, exercise
         assert {k: v[0] for k, v in marks(stu).items()} == wanted, exercise
@@ -456,17 +539,33 @@ def test_every_question_is_in_its_notebook_with_its_points():
 
 # --- one pixel model: the exercise against the library ------------------------------------------------
 
+
 def _sensor(read_noise, gain, full_well, dark):
     from camcourse.sensor import Sensor
 
-    return Sensor(quantum_efficiency=1.0, fill_factor=1.0, full_well=full_well, dark_current=dark,
-                  read_noise=read_noise, gain=gain, iso=100, base_iso=100, bits=16, black_level=0.0)
+    return Sensor(
+        quantum_efficiency=1.0,
+        fill_factor=1.0,
+        full_well=full_well,
+        dark_current=dark,
+        read_noise=read_noise,
+        gain=gain,
+        iso=100,
+        base_iso=100,
+        bits=16,
+        black_level=0.0,
+    )
 
 
-PIXEL_CASES = [(1000.0, 0.1, 50.0, 5.0, 0.5, 20000.0), (2.0, 1.0, 0.5, 0.0, 1.0, 20000.0),
-               (0.5, 1.0, 0.2, 0.3, 1.0, 20000.0), (1e6, 1.0, 10.0, 3.0, 2.0, 5000.0),
-               (0.0, 1.0, 0.0, 2.5, 1.5, 1000.0), (980.0, 1.0, 0.0, 4.0, 1.0, 1000.0),
-               (3000.0, 0.5, 20.0, 8.0, 2.5, 20000.0)]
+PIXEL_CASES = [
+    (1000.0, 0.1, 50.0, 5.0, 0.5, 20000.0),
+    (2.0, 1.0, 0.5, 0.0, 1.0, 20000.0),
+    (0.5, 1.0, 0.2, 0.3, 1.0, 20000.0),
+    (1e6, 1.0, 10.0, 3.0, 2.0, 5000.0),
+    (0.0, 1.0, 0.0, 2.5, 1.5, 1000.0),
+    (980.0, 1.0, 0.0, 4.0, 1.0, 1000.0),
+    (3000.0, 0.5, 20.0, 8.0, 2.5, 20000.0),
+]
 
 
 @pytest.mark.parametrize("flux, t, dark, r, gain, fw", PIXEL_CASES)
@@ -487,7 +586,7 @@ def test_exercise_pixel_and_library_draw_the_same_distribution(flux, t, dark, r,
     ours = sol("simulate_pixel")(flux, t, dark, r, gain, fw, n, 3)
     lib = _sensor(r, gain, fw, dark).capture(flux, t, rng=4, shape=(n,)).astype(float)
     if np.all(ours == ours[0]):
-        assert np.all(lib == ours[0])           # saturated: both read gain * full_well, no noise
+        assert np.all(lib == ours[0])  # saturated: both read gain * full_well, no noise
         assert ours[0] == gain * fw
     else:
         assert ks_2samp(ours, lib).pvalue > 1e-4
@@ -496,8 +595,12 @@ def test_exercise_pixel_and_library_draw_the_same_distribution(flux, t, dark, r,
 def test_exercise_pixel_moments_match_the_library_theory():
     """Where the library's moment formula is exact enough (read noise of several DN), they agree."""
     q = QUESTIONS["simulate_pixel"]
-    for flux, t, dark, r, gain, fw in [(1000.0, 0.1, 50.0, 5.0, 0.5, 20000.0), (3000.0, 0.5, 20.0, 8.0, 2.5, 20000.0),
-                                       (1e6, 1.0, 10.0, 3.0, 2.0, 5000.0), (980.0, 1.0, 0.0, 4.0, 1.0, 1000.0)]:
+    for flux, t, dark, r, gain, fw in [
+        (1000.0, 0.1, 50.0, 5.0, 0.5, 20000.0),
+        (3000.0, 0.5, 20.0, 8.0, 2.5, 20000.0),
+        (1e6, 1.0, 10.0, 3.0, 2.0, 5000.0),
+        (980.0, 1.0, 0.0, 4.0, 1.0, 1000.0),
+    ]:
         mean, var, _, _ = q.reference(flux, t, dark, r, gain, fw, 1, 0)
         s = _sensor(r, gain, fw, dark)
         assert mean == pytest.approx(float(s.expected(flux, t)), rel=1e-3, abs=1e-3)
@@ -511,6 +614,7 @@ def test_saturated_pixel_has_no_noise_in_both():
 
 
 # --- the other references against the library -----------------------------------------------------------
+
 
 def test_homography_normalization_is_the_library_one():
     from camcourse.calibration import hartley_normalization
@@ -595,8 +699,9 @@ def test_registry_order_is_the_notebook_order():
     import re
 
     for exercise in EXERCISES:
-        code = "\n".join(c.source for c in nbformat.read(SOURCES / f"{exercise}.ipynb", as_version=4).cells
-                         if c.cell_type == "code")
+        code = "\n".join(
+            c.source for c in nbformat.read(SOURCES / f"{exercise}.ipynb", as_version=4).cells if c.cell_type == "code"
+        )
         assert re.findall(r'check\("(\w+)"', code) == list(EXERCISES[exercise].questions), exercise
     with pytest.raises(ValueError, match="must list exactly"):
         registry.set_order("02-rotations", ["skew", "rodrigues"])

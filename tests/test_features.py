@@ -31,8 +31,14 @@ def posed_camera(rng, inner=(9, 6), roll=0.6, k_range=(-0.25, 0.1)):
     a = rng.uniform(-roll, roll)
     up = np.array([np.sin(a), -np.cos(a), 0.0])
     off = rng.uniform(-5, 5, 2)
-    cam = look_at(centre + [off[0], off[1], -rng.uniform(12, 15)], centre + [*rng.uniform(-0.5, 0.5, 2), 0],
-                  up, pi=(320.0, 240.0), s=(600.0, 600.0), k=(rng.uniform(*k_range), 0.0))
+    cam = look_at(
+        centre + [off[0], off[1], -rng.uniform(12, 15)],
+        centre + [*rng.uniform(-0.5, 0.5, 2), 0],
+        up,
+        pi=(320.0, 240.0),
+        s=(600.0, 600.0),
+        k=(rng.uniform(*k_range), 0.0),
+    )
     return cam, cam.project(W)
 
 
@@ -40,8 +46,11 @@ def gaussian_noise(sd):
     return lambda image, rng: image + rng.normal(0.0, sd, image.shape)
 
 
-KINDS = {"clean": {}, "noisy": {"noise": gaussian_noise(0.02)},
-         "blurred": {"defocus": 2.5, "noise": gaussian_noise(0.02)}}
+KINDS = {
+    "clean": {},
+    "noisy": {"noise": gaussian_noise(0.02)},
+    "blurred": {"defocus": 2.5, "noise": gaussian_noise(0.02)},
+}
 
 
 @cache
@@ -53,16 +62,18 @@ def render_views(seed, n, kind="clean"):
         cam, truth = posed_camera(rng)
         margin = 8
         if truth.min() < margin or truth[:, 0].max() > 640 - margin or truth[:, 1].max() > 480 - margin:
-            continue                       # keep the whole board (and room for windows) in view
+            continue  # keep the whole board (and room for windows) in view
         views.append((render_checkerboard(cam, (9, 6), 1.0, rng=len(views), **KINDS[kind]), truth))
     return tuple(views)
 
 
 # --- accuracy on rendered photographs ----------------------------------------------------------
 
+
 def errors(views, inner=(9, 6)):
-    return np.concatenate([np.linalg.norm(find_checkerboard_corners(img, inner) - truth, axis=1)
-                           for img, truth in views])
+    return np.concatenate(
+        [np.linalg.norm(find_checkerboard_corners(img, inner) - truth, axis=1) for img, truth in views]
+    )
 
 
 def test_accuracy_noise_free():
@@ -89,6 +100,7 @@ def test_integer_image_is_scaled():
 
 # --- ordering -----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("roll", [0.0, 1.2, 2.0, 2.9, -2.3])
 def test_order_follows_the_colours_when_they_decide(roll):
     # 9 x 6: cols + rows odd, so the colours fix the order for any in-plane rotation.
@@ -109,8 +121,8 @@ def test_order_rows_top_to_bottom_when_symmetric(inner, roll):
     X = xi.reshape(rows, cols, 2)
     down = X[-1, 0] - X[0, 0]
     along, step = (X[:, 1:] - X[:, :-1]).mean((0, 1)), (X[1:] - X[:-1]).mean((0, 1))
-    assert along[0] * step[1] - along[1] * step[0] > 0                  # OpenCV's handedness
-    assert down[1] > 0                                                  # rows stacked downwards
+    assert along[0] * step[1] - along[1] * step[0] > 0  # OpenCV's handedness
+    assert down[1] > 0  # rows stacked downwards
     # Same set of points as the truth, in one of the board's symmetric orders.
     truth = cam.project(W)
     assert np.abs(np.sort(xi, axis=0) - np.sort(truth, axis=0)).max() < 0.2
@@ -139,10 +151,9 @@ def test_agrees_with_opencv_on_rendered_images():
         assert ref is not None
         ours = find_checkerboard_corners(u8, (9, 6))
         d = np.linalg.norm(ours - ref, axis=1)
-        assert np.median(d) < 0.1 and d.max() < 0.3                 # same order, same places
+        assert np.median(d) < 0.1 and d.max() < 0.3  # same order, same places
         # ... and ours are at least as close to the truth.
-        assert np.median(np.linalg.norm(ours - truth, axis=1)) <= np.median(
-            np.linalg.norm(ref - truth, axis=1))
+        assert np.median(np.linalg.norm(ours - truth, axis=1)) <= np.median(np.linalg.norm(ref - truth, axis=1))
 
 
 @pytest.mark.cv2
@@ -177,12 +188,13 @@ def test_agrees_with_opencv_on_real_photographs(data_dir):
 
 # --- failures ------------------------------------------------------------------------------
 
+
 def test_board_partly_outside_the_picture():
     W = checkerboard((9, 6), 1.0)
     cam = look_at(W.mean(0) + [5.0, 0, -9.0], W.mean(0) + [5.0, 0, 0], pi=(320.0, 240.0), s=(600.0, 600.0))
     img = render_checkerboard(cam, (9, 6), 1.0)
     u = cam.project(W)[:, 0]
-    assert u.min() < 0 < u.max()                                        # really cut off
+    assert u.min() < 0 < u.max()  # really cut off
     with pytest.raises(ValueError, match="only partly visible"):
         find_checkerboard_corners(img, (9, 6))
 
@@ -200,13 +212,16 @@ def test_wrong_pattern_size(inner):
         find_checkerboard_corners(img, inner)
 
 
-@pytest.mark.parametrize("image, inner, match", [
-    (np.zeros((20, 20, 3)), (9, 6), r"image must be a 2-D grey image \(H, W\) \(convert colour"),
-    (np.zeros((4, 40)), (9, 6), "image must be at least 8 x 8 pixels"),
-    (np.full((20, 20), np.nan), (9, 6), "image must be finite"),
-    (np.zeros((20, 20)), (1, 6), r"inner_corners must be a pair \(cols, rows\) of integers >= 2"),
-    (np.zeros((20, 20)), 9, "inner_corners must be a pair"),
-])
+@pytest.mark.parametrize(
+    "image, inner, match",
+    [
+        (np.zeros((20, 20, 3)), (9, 6), r"image must be a 2-D grey image \(H, W\) \(convert colour"),
+        (np.zeros((4, 40)), (9, 6), "image must be at least 8 x 8 pixels"),
+        (np.full((20, 20), np.nan), (9, 6), "image must be finite"),
+        (np.zeros((20, 20)), (1, 6), r"inner_corners must be a pair \(cols, rows\) of integers >= 2"),
+        (np.zeros((20, 20)), 9, "inner_corners must be a pair"),
+    ],
+)
 def test_bad_input(image, inner, match):
     with pytest.raises(ValueError, match=match):
         find_checkerboard_corners(image, inner)
@@ -231,12 +246,13 @@ def test_bad_keywords():
 
 # --- the building blocks ----------------------------------------------------------------------
 
+
 def exact_corner_image(c0, r0, size=41):
     """Axis-aligned corner at (c0, r0) with exact pixel-area anti-aliasing (separable coverage)."""
     edges = np.arange(size)
-    fx = np.clip(c0 - (edges - 0.5), 0, 1)          # fraction of each pixel column left of the corner
+    fx = np.clip(c0 - (edges - 0.5), 0, 1)  # fraction of each pixel column left of the corner
     fy = np.clip(r0 - (edges - 0.5), 0, 1)
-    sx, sy = 2 * fx - 1, 2 * fy - 1                  # mean of sign(c0 - x) over each pixel
+    sx, sy = 2 * fx - 1, 2 * fy - 1  # mean of sign(c0 - x) over each pixel
     return 0.5 + 0.4 * np.outer(sy, sx)
 
 
@@ -250,7 +266,7 @@ def test_refine_recovers_an_exact_corner(c0, r0):
 
 def test_saddle_response_peaks_at_the_corner_not_at_an_l_corner():
     img = exact_corner_image(20.3, 19.6, 61)
-    img[:, 40:] = 0.9                              # an L-shaped corner near column 40
+    img[:, 40:] = 0.9  # an L-shaped corner near column 40
     r = saddle_response(img, 1.5)
     row, col = np.unravel_index(np.argmax(r), r.shape)
     assert abs(col - 20.3) <= 1 and abs(row - 19.6) <= 1
@@ -273,11 +289,9 @@ def test_fronto_parallel_circle_has_no_bias():
 
 def test_bias_grows_with_tilt_and_radius():
     centre = [2.0, 1.0, 0.0]
-    tilt = [np.linalg.norm(ellipse_centre_bias(CAM, centre, tilted_normal(a), 0.5))
-            for a in np.linspace(0.1, 0.8, 5)]
+    tilt = [np.linalg.norm(ellipse_centre_bias(CAM, centre, tilted_normal(a), 0.5)) for a in np.linspace(0.1, 0.8, 5)]
     assert np.all(np.diff(tilt) > 0) and tilt[0] > 0
-    radius = [np.linalg.norm(ellipse_centre_bias(CAM, centre, tilted_normal(0.7), r))
-              for r in (0.1, 0.2, 0.4, 0.8)]
+    radius = [np.linalg.norm(ellipse_centre_bias(CAM, centre, tilted_normal(0.7), r)) for r in (0.1, 0.2, 0.4, 0.8)]
     assert np.all(np.diff(radius) > 0)
     # For small circles the bias is second order in the radius.
     assert radius[1] / radius[0] == pytest.approx(4.0, rel=0.02)
@@ -288,7 +302,8 @@ def test_exact_conic_centre_agrees_with_a_fitted_ellipse(angle):
     centre, normal, r = np.array([1.5, -1.0, 0.5]), tilted_normal(angle), 0.7
     # Independent: sample the circle densely, project, fit with scikit-image.
     n = normal / np.linalg.norm(normal)
-    u = np.cross(n, [0.0, 1.0, 0.0]); u /= np.linalg.norm(u)
+    u = np.cross(n, [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
     v = np.cross(n, u)
     th = np.linspace(0, 2 * np.pi, 1000, endpoint=False)
     pts = CAM.project(centre + r * (np.cos(th)[:, None] * u + np.sin(th)[:, None] * v))
@@ -302,8 +317,7 @@ def test_distorted_camera_uses_a_fit_and_is_continuous():
     exact = ellipse_centre_bias(CAM, centre, normal, 0.6)
     nearly = ellipse_centre_bias(Camera(CAM.rotvec, CAM.t, CAM.pi, CAM.s, k=(1e-9, 0.0)), centre, normal, 0.6)
     np.testing.assert_allclose(nearly, exact, atol=1e-5)
-    distorted = ellipse_centre_bias(Camera(CAM.rotvec, CAM.t, CAM.pi, CAM.s, k=(-0.3, 0.1)),
-                                    centre, normal, 0.6)
+    distorted = ellipse_centre_bias(Camera(CAM.rotvec, CAM.t, CAM.pi, CAM.s, k=(-0.3, 0.1)), centre, normal, 0.6)
     assert np.all(np.isfinite(distorted)) and not np.allclose(distorted, exact, atol=1e-3)
 
 
@@ -325,7 +339,7 @@ def test_ellipse_geometry_for_figure_7():
     # The diagonals of the projected square meet at the projected centre (collinearity is preserved).
     p0, p1, p2, p3 = g.square
     A = np.stack([p2 - p0, p1 - p3], axis=1)
-    s, _ = np.linalg.solve(A, p1 - p0)           # p0 + s (p2 - p0) = p1 + t (p3 - p1)
+    s, _ = np.linalg.solve(A, p1 - p0)  # p0 + s (p2 - p0) = p1 + t (p3 - p1)
     meet = p0 + s * (p2 - p0)
     np.testing.assert_allclose(meet, g.projected_centre, atol=1e-9)
     # The boundary lies on the ellipse given by the centre, axes and angle.
@@ -337,13 +351,16 @@ def test_ellipse_geometry_for_figure_7():
     assert a >= b
 
 
-@pytest.mark.parametrize("args, match", [
-    ((CAM, [0, 0, -20.0], [0, 0, 1], 0.5), r"the circle must lie entirely in front of the camera"),
-    ((CAM, [0, 0, 0.0], [0, 0, 1], 0.0), "radius must be > 0"),
-    ((CAM, [0, 0, 0.0], [0, 0, 0], 0.5), "normal must be a nonzero vector"),
-    ((CAM, [0, 0], [0, 0, 1], 0.5), r"centre must have shape \(\.\.\., 3\)"),
-    (("cam", [0, 0, 0.0], [0, 0, 1], 0.5), "camera must be a camcourse.camera.Camera"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        ((CAM, [0, 0, -20.0], [0, 0, 1], 0.5), r"the circle must lie entirely in front of the camera"),
+        ((CAM, [0, 0, 0.0], [0, 0, 1], 0.0), "radius must be > 0"),
+        ((CAM, [0, 0, 0.0], [0, 0, 0], 0.5), "normal must be a nonzero vector"),
+        ((CAM, [0, 0], [0, 0, 1], 0.5), r"centre must have shape \(\.\.\., 3\)"),
+        (("cam", [0, 0, 0.0], [0, 0, 1], 0.5), "camera must be a camcourse.camera.Camera"),
+    ],
+)
 def test_ellipse_bad_input(args, match):
     with pytest.raises(ValueError, match=match):
         ellipse_centre_bias(*args)
@@ -358,6 +375,7 @@ def test_ellipse_geometry_bad_n():
 
 # --- a two-plane (3-D) target, one face at a time ----------------------------------------------
 
+
 def test_two_plane_target_face_by_face():
     from camcourse.imaging import render_target, visible_face
     from camcourse.targets import Target
@@ -368,7 +386,7 @@ def test_two_plane_target_face_by_face():
     labels = visible_face(cam, target, (640, 480))
     truth = cam.project(target.points)
     found = np.concatenate([find_checkerboard_corners(img, (9, 6), mask=labels == f) for f in (0, 1)])
-    e = np.linalg.norm(found - truth, axis=1)            # in the order of two_plane_target
+    e = np.linalg.norm(found - truth, axis=1)  # in the order of two_plane_target
     assert np.median(e) < 0.05 and e.max() < 0.2
     # Without the mask the fold joins the faces into one lattice of the wrong size.
     with pytest.raises(ValueError, match="expected 9 x 6"):
@@ -397,8 +415,9 @@ def test_missed_corners_are_filled_from_the_lattice(monkeypatch):
         return P[far], c[far], o[far]
 
     monkeypatch.setattr(features.detector, "_candidates", fewer)
-    monkeypatch.setattr(features.detector, "_fill_holes",
-                        lambda X, ok, *a: calls.append(int((~ok).sum())) or fill(X, ok, *a))
+    monkeypatch.setattr(
+        features.detector, "_fill_holes", lambda X, ok, *a: calls.append(int((~ok).sum())) or fill(X, ok, *a)
+    )
     e = np.linalg.norm(find_checkerboard_corners(img, (9, 6)) - truth, axis=1)
     assert calls == [2]
     assert e.max() < 0.2
@@ -424,19 +443,25 @@ def test_bouguet_photographs_calibrate_consistently(data_dir):
     pts = [c.astype(np.float32).reshape(-1, 1, 2) for c in found]
     flags = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
     rms, K, dist, rvecs, tvecs, _, _, per_view = cv2.calibrateCameraExtended(
-        [W] * len(pts), pts, (640, 480), None, None, flags=flags)
+        [W] * len(pts), pts, (640, 480), None, None, flags=flags
+    )
     assert rms < 0.2 and per_view.max() < 0.3, (rms, per_view.ravel())
-    worst = max(np.linalg.norm(cv2.projectPoints(W, r, t, K, dist)[0].reshape(-1, 2) - c, axis=1).max()
-                for r, t, c in zip(rvecs, tvecs, found))
+    worst = max(
+        np.linalg.norm(cv2.projectPoints(W, r, t, K, dist)[0].reshape(-1, 2) - c, axis=1).max()
+        for r, t, c in zip(rvecs, tvecs, found)
+    )
     assert worst < 1.0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(window=np.array([5, 5, 5])), r"window must be one integer or one per corner \(2\), got shape \(3,\)"),
-    (dict(max_iterations=0), r"max_iterations must be an integer in \[1, 10000\]"),
-    (dict(tol=-1.0), r"tol must be > 0"),
-    (dict(tol=np.array([1e-3, 1e-3])), r"tol must be a scalar"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(window=np.array([5, 5, 5])), r"window must be one integer or one per corner \(2\), got shape \(3,\)"),
+        (dict(max_iterations=0), r"max_iterations must be an integer in \[1, 10000\]"),
+        (dict(tol=-1.0), r"tol must be > 0"),
+        (dict(tol=np.array([1e-3, 1e-3])), r"tol must be a scalar"),
+    ],
+)
 def test_refine_corners_names_bad_window_and_stopping_rule(kwargs, match):
     from camcourse.features import refine_corners
 
@@ -448,6 +473,7 @@ def test_refine_corners_names_bad_window_and_stopping_rule(kwargs, match):
 
 # --- the stresses of issue 11 on rendered boards (always run; the real photographs: test_detector_real) ---
 
+
 def _u8(img):
     return np.round(np.clip(img, 0, 1) * 255).astype(np.uint8)
 
@@ -455,7 +481,7 @@ def _u8(img):
 STRESSED = {
     "gradient": lambda img, xx, yy: img * (0.25 + 0.75 * xx / img.shape[1]),
     "gamma": lambda img, xx, yy: np.clip(img, 0, 1) ** 0.5,
-    "spot": lambda img, xx, yy: img + 0.6 * np.exp(-((xx - 300) ** 2 + (yy - 220) ** 2) / (2 * 64.0 ** 2)),
+    "spot": lambda img, xx, yy: img + 0.6 * np.exp(-((xx - 300) ** 2 + (yy - 220) ** 2) / (2 * 64.0**2)),
     "jpeg10": lambda img, xx, yy: _opencv_jpeg10(img),
     "blur3": lambda img, xx, yy: _opencv_blur3(img),
 }
@@ -470,12 +496,12 @@ def _opencv_blur3(img):
 def _opencv_jpeg10(img):
     import cv2
 
-    return cv2.imdecode(cv2.imencode(".jpg", _u8(img), [cv2.IMWRITE_JPEG_QUALITY, 10])[1],
-                        cv2.IMREAD_GRAYSCALE) / 255.0
+    return cv2.imdecode(cv2.imencode(".jpg", _u8(img), [cv2.IMWRITE_JPEG_QUALITY, 10])[1], cv2.IMREAD_GRAYSCALE) / 255.0
 
 
-@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.cv2) if k in ("jpeg10", "blur3") else k
-                                  for k in STRESSED])
+@pytest.mark.parametrize(
+    "kind", [pytest.param(k, marks=pytest.mark.cv2) if k in ("jpeg10", "blur3") else k for k in STRESSED]
+)
 def test_stressed_renders_are_found_accurately(kind):
     yy, xx = np.mgrid[0:480, 0:640]
     for img, truth in render_views(0, 3, "noisy"):
@@ -490,17 +516,27 @@ def test_no_fixed_pixel_scale_2560_by_1920():
     # The same view at four times the pixel count (a phone-size picture): found, and as accurate
     # in units of the square.
     W = checkerboard((9, 6), 1.0)
-    cam = look_at(W.mean(0) + [3.0, -2.0, -13.0], W.mean(0), (0.2, -1.0, 0.0), pi=(1280.0, 960.0),
-                  s=(2400.0, 2400.0), k=(-0.2, 0.05))
+    cam = look_at(
+        W.mean(0) + [3.0, -2.0, -13.0],
+        W.mean(0),
+        (0.2, -1.0, 0.0),
+        pi=(1280.0, 960.0),
+        s=(2400.0, 2400.0),
+        k=(-0.2, 0.05),
+    )
     img = render_checkerboard(cam, (9, 6), 1.0, (2560, 1920), supersample=2, defocus=4.0)
     e = np.linalg.norm(find_checkerboard_corners(img, (9, 6)) - cam.project(W), axis=1)
-    assert e.max() < 0.3                  # squares of about 180 px
+    assert e.max() < 0.3  # squares of about 180 px
 
 
 @pytest.mark.parametrize("refine", ["saddle", "lines"])
 def test_refinement_methods_are_accurate(refine):
-    e = np.concatenate([np.linalg.norm(find_checkerboard_corners(img, (9, 6), refine=refine) - truth, axis=1)
-                        for img, truth in render_views(0, 3, "noisy")])
+    e = np.concatenate(
+        [
+            np.linalg.norm(find_checkerboard_corners(img, (9, 6), refine=refine) - truth, axis=1)
+            for img, truth in render_views(0, 3, "noisy")
+        ]
+    )
     assert np.median(e) < 0.05 and e.max() < 0.2
 
 
@@ -514,10 +550,12 @@ def test_bad_partial_and_refine():
 
 # --- partial boards ---------------------------------------------------------------------------------
 
+
 def _partial_view():
     W = checkerboard((9, 6), 1.0)
-    cam = look_at(W.mean(0) + [2.0, -1.5, -12.0], W.mean(0), (0.1, -1.0, 0.0), pi=(320.0, 240.0),
-                  s=(600.0, 600.0), k=(-0.1, 0.0))
+    cam = look_at(
+        W.mean(0) + [2.0, -1.5, -12.0], W.mean(0), (0.1, -1.0, 0.0), pi=(320.0, 240.0), s=(600.0, 600.0), k=(-0.1, 0.0)
+    )
     rng = np.random.default_rng(5)
     img = render_checkerboard(cam, (9, 6), 1.0) + rng.normal(0, 0.01, (480, 640))
     return img, cam.project(W)
@@ -527,26 +565,25 @@ def _occluded(kind):
     img, truth = _partial_view()
     yy, xx = np.mgrid[0:480, 0:640]
     offset = np.zeros(2)
-    if kind == "finger":                        # a skin-grey blob over an inner corner
+    if kind == "finger":  # a skin-grey blob over an inner corner
         c = truth[22]
-        img[(xx - c[0]) ** 2 + (yy - c[1]) ** 2 / 3.0 < 25 ** 2] = 0.55
-    elif kind == "band":                        # a dark strap across the board
+        img[(xx - c[0]) ** 2 + (yy - c[1]) ** 2 / 3.0 < 25**2] = 0.55
+    elif kind == "band":  # a dark strap across the board
         c = truth[31]
         img[np.abs((yy - c[1]) - 0.1 * (xx - c[0])) < 12] = 0.3
-    elif kind == "frame_right":                 # the picture ends inside the board
-        img = img[:, :int(truth[4, 0]) + 5]
+    elif kind == "frame_right":  # the picture ends inside the board
+        img = img[:, : int(truth[4, 0]) + 5]
     elif kind == "frame_top":
         top = int(truth[20, 1]) - 8
         img, offset = img[top:], np.array([0.0, top])
     return img, truth, offset
 
 
-@pytest.mark.parametrize("kind, at_least", [("finger", 45), ("band", 20), ("frame_right", 25),
-                                            ("frame_top", 27)])
+@pytest.mark.parametrize("kind, at_least", [("finger", 45), ("band", 20), ("frame_right", 25), ("frame_top", 27)])
 def test_partial_boards_with_known_occluders(kind, at_least):
     img, truth, offset = _occluded(kind)
     with pytest.raises(ValueError, match="not found or only partly visible"):
-        find_checkerboard_corners(img, (9, 6))          # the full board is not there
+        find_checkerboard_corners(img, (9, 6))  # the full board is not there
     xi, index = find_checkerboard_corners(img, (9, 6), partial=True)
     assert xi.shape == (len(index), 2) and len(set(index.tolist())) == len(index)
     assert len(index) >= at_least
@@ -565,8 +602,10 @@ def test_partial_view_of_a_full_board_is_the_full_board():
 def test_partial_view_that_cannot_be_indexed_says_so():
     # A crop of the board's middle touches none of its edges: where it sits is not certain.
     img, truth = _partial_view()
-    crop = img[int(truth[:, 1].min()) + 30:int(truth[:, 1].max()) - 30,
-               int(truth[:, 0].min()) + 45:int(truth[:, 0].max()) - 45]
+    crop = img[
+        int(truth[:, 1].min()) + 30 : int(truth[:, 1].max()) - 30,
+        int(truth[:, 0].min()) + 45 : int(truth[:, 0].max()) - 45,
+    ]
     with pytest.raises(ValueError, match="ambiguous|no placement"):
         find_checkerboard_corners(crop, (9, 6), partial=True)
 
@@ -579,7 +618,7 @@ def test_partial_views_calibrate():
     W_views, xi_views, truths = [], [], []
     for img, truth in render_views(0, 4, "noisy"):
         cut = img.copy()
-        cut[:, :int(np.median(truth[:, 0]))] = 0.5      # hide the left half
+        cut[:, : int(np.median(truth[:, 0]))] = 0.5  # hide the left half
         xi, index = find_checkerboard_corners(cut, (9, 6), partial=True)
         assert np.abs(xi - truth[index]).max() < 0.2
         W_views.append(W[index])
@@ -601,8 +640,9 @@ def test_strong_distortion_is_found_where_opencv_finds_it(k1):
     # OpenCV's own sub-pixel test range of strong radial distortion; the local homographies of
     # the lattice absorb it.
     W = checkerboard((9, 6), 1.0)
-    cam = look_at(W.mean(0) + [1.5, -1.0, -10.0], W.mean(0), (0.1, -1.0, 0.0), pi=(320.0, 240.0),
-                  s=(600.0, 600.0), k=(k1, 0.0))
+    cam = look_at(
+        W.mean(0) + [1.5, -1.0, -10.0], W.mean(0), (0.1, -1.0, 0.0), pi=(320.0, 240.0), s=(600.0, 600.0), k=(k1, 0.0)
+    )
     img = render_checkerboard(cam, (9, 6), 1.0)
     assert cv2.findChessboardCorners(_u8(img), (9, 6))[0]
     e = np.linalg.norm(find_checkerboard_corners(img, (9, 6)) - cam.project(W), axis=1)
@@ -611,13 +651,14 @@ def test_strong_distortion_is_found_where_opencv_finds_it(k1):
 
 # --- the detector's fast kernels against scipy's general ones ------------------------------
 
+
 def test_max_filter_is_scipys_maximum_filter():
     from scipy import ndimage
 
     from camcourse.features.candidates import _max_filter
 
     rng = np.random.default_rng(3)
-    R = np.maximum(rng.random((37, 52)) - 0.6, 0)          # saddle responses: >= 0, mostly 0
+    R = np.maximum(rng.random((37, 52)) - 0.6, 0)  # saddle responses: >= 0, mostly 0
     for r in (1, 2, 3):
         assert np.array_equal(_max_filter(R, r), ndimage.maximum_filter(R, 2 * r + 1, mode="constant"))
 

@@ -32,7 +32,7 @@ def regenerated(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
     start = time.perf_counter()
     with warnings.catch_warnings():
-        warnings.simplefilter("error")          # no figure may be drawn with a warning
+        warnings.simplefilter("error")  # no figure may be drawn with a warning
         paths = figures.save_all(out)
     return out, paths, time.perf_counter() - start
 
@@ -61,7 +61,7 @@ def test_save_all_writes_every_figure_and_returns_paths(regenerated):
     assert {p.name for p in paths} == expected
     assert all(p.parent == out and p.stat().st_size > 0 for p in paths)
     assert all(p.stat().st_size < 400_000 for p in paths), "figures should stay small"
-    assert seconds >= 0                       # speed is a benchmark matter (benchmarks/), not a test
+    assert seconds >= 0  # speed is a benchmark matter (benchmarks/), not a test
 
 
 def test_a_figure_that_fails_to_import_stops_save_all(tmp_path, monkeypatch):
@@ -69,8 +69,9 @@ def test_a_figure_that_fails_to_import_stops_save_all(tmp_path, monkeypatch):
     def broken():
         raise ImportError("No module named 'camcourse.missing'")
 
-    monkeypatch.setattr(figures, "FIGURES", [("figure_8_gamma", figures.FIGURES[0][1], ("png",)),
-                                              ("figure_broken", broken, ("png",))])
+    monkeypatch.setattr(
+        figures, "FIGURES", [("figure_8_gamma", figures.FIGURES[0][1], ("png",)), ("figure_broken", broken, ("png",))]
+    )
     with pytest.raises(ImportError, match="camcourse.missing"):
         figures.save_all(tmp_path)
 
@@ -111,7 +112,7 @@ def test_second_run_under_a_user_style_is_byte_identical(regenerated, tmp_path):
         again = figures.save_all(tmp_path, names=["figure_8_gamma"])
     assert [p.name for p in again] == ["figure_8_gamma.png", "figure_8_gamma.svg"]
     assert all(p.read_bytes() == (out / p.name).read_bytes() for p in again)
-    assert matplotlib.rcParams["lines.linewidth"] != 7.0          # the style is restored afterwards
+    assert matplotlib.rcParams["lines.linewidth"] != 7.0  # the style is restored afterwards
 
 
 def test_save_all_rejects_unknown_names(tmp_path):
@@ -137,15 +138,18 @@ def test_each_function_returns_a_populated_figure_without_pyplot(name, drawn):
 @pytest.mark.parametrize("name", [name for name, _, _ in figures.FIGURES])
 def test_every_text_is_at_least_10_points(name, drawn):
     fig = drawn[name]
-    fig.canvas.draw()                           # lays out the tick labels too
-    small = [(t.get_text(), t.get_fontsize()) for t in fig.findobj(matplotlib.text.Text)
-             if t.get_text().strip() and t.get_visible() and t.get_fontsize() < 10]
+    fig.canvas.draw()  # lays out the tick labels too
+    small = [
+        (t.get_text(), t.get_fontsize())
+        for t in fig.findobj(matplotlib.text.Text)
+        if t.get_text().strip() and t.get_visible() and t.get_fontsize() < 10
+    ]
     assert not small, f"{name}: texts below 10 pt: {small[:5]}"
 
 
 def test_figure_1c_is_labelled_with_the_notes_exposure():
     titles = [ax.get_title() for ax in figures.figure_1bc_aperture_scene().axes]
-    assert titles == ["(b) f/4.2, 1/8 s", "(c) f/29, 5 s"]          # §1.1: 1/8 s and 5 s
+    assert titles == ["(b) f/4.2, 1/8 s", "(c) f/29, 5 s"]  # §1.1: 1/8 s and 5 s
 
 
 def test_figure_13_draws_b_and_c_equally_long():
@@ -184,12 +188,12 @@ def test_functions_are_named_after_the_figures():
 # ------------------------------------------------------------------ semantics
 def test_fig1a_blur_segments_match_thin_lens_rays(drawn):
     """The drawn blur at planes 1 and 3 is the width of the cone there, from 1/f = 1/d + 1/v."""
-    f, n, d = 50.0, 2.0, 150.0                 # the function's defaults
+    f, n, d = 50.0, 2.0, 150.0  # the function's defaults
     a = f / n
-    v = lambda z: 1.0 / (1.0 / f - 1.0 / z)    # noqa: E731
+    v = lambda z: 1.0 / (1.0 / f - 1.0 / z)  # noqa: E731
     v2 = v(d)
     for i, focus in ((1, 2.0 * d), (3, 0.7 * d)):
-        seg, = _lines(drawn["figure_1a_focusing"], f"coc-{i}")
+        (seg,) = _lines(drawn["figure_1a_focusing"], f"coc-{i}")
         x, y = seg.get_data()
         assert np.allclose(x, v(focus))
         assert abs(y[1] - y[0]) == pytest.approx(a * abs(1 - v(focus) / v2), rel=1e-12)
@@ -208,17 +212,17 @@ def test_fig1bc_wide_aperture_is_blurrier(drawn):
     c = np.asarray(ax_c.images[0].get_array())
     assert b.shape == c.shape
     assert _gradient_energy(b) < 0.8 * _gradient_energy(c)
-    assert "47.7x" in drawn["figure_1bc_aperture_scene"].get_suptitle()   # (29 / 4.2)^2
+    assert "47.7x" in drawn["figure_1bc_aperture_scene"].get_suptitle()  # (29 / 4.2)^2
 
 
 def test_fig2_depth_of_field_band_brackets_focus(drawn):
     ax_img, ax_plot = drawn["figure_2_shallow_dof"].axes
-    band = ax_plot.patches[0]                              # the axvspan
+    band = ax_plot.patches[0]  # the axvspan
     near, far = band.get_x(), band.get_x() + band.get_width()
     curve = ax_plot.lines[0]
     d, c = curve.get_data()
     focus = d[np.argmin(c)]
-    assert near < focus < far and far - near < 0.2 * focus       # shallow at f/2
+    assert near < focus < far and far - near < 0.2 * focus  # shallow at f/2
 
 
 def test_fig3_pincushion_pushes_out_barrel_pulls_in(drawn):
@@ -255,7 +259,7 @@ def test_fig6_features_sit_on_the_rendered_features(drawn):
     img = np.asarray(ax_circles.images[0].get_array())
     xi = ax_circles.get_lines()[0].get_xydata()
     values = img[np.round(xi[:, 1]).astype(int), np.round(xi[:, 0]).astype(int)]
-    assert values.max() < 0.3                          # every circle centre is dark
+    assert values.max() < 0.3  # every circle centre is dark
     assert len(xi) == 35
     board = np.asarray(ax_board.images[0].get_array())
     corners = ax_board.get_lines()[0].get_xydata()
@@ -287,13 +291,13 @@ def test_fig7_ellipse_centre_differs_from_projected_centre(drawn):
     (p0, p1), (q0, q1) = diag[:2]
     s = np.linalg.solve(np.column_stack([p1 - p0, q0 - q1]), q0 - p0)
     assert np.allclose(p0 + s[0] * (p1 - p0), projected, atol=1e-9)
-    assert np.linalg.norm(ellipse_centre - projected) > 5.0          # pixels: clearly visible
+    assert np.linalg.norm(ellipse_centre - projected) > 5.0  # pixels: clearly visible
 
 
 def test_fig8_curve_is_the_gamma_law(drawn):
     v, out = _lines(drawn["figure_8_gamma"], "gamma")[0].get_data()
     assert np.allclose(out, v ** (1 / 1.6), atol=1e-15)
-    assert np.all(out >= v)                       # concave, above the identity
+    assert np.all(out >= v)  # concave, above the identity
 
 
 def test_fig9_high_iso_is_grainier_at_similar_brightness(drawn):
@@ -342,7 +346,7 @@ def test_fig12_included_points_are_their_own_canonical_rotvec(drawn):
 
 def test_fig13_vectors_match_scipy(drawn):
     fig = drawn["figure_13_rodrigues_vectors"]
-    r, p = np.array([0.31, 0.18, 0.99]), np.array([1.2, -0.6, 1.0])     # the defaults
+    r, p = np.array([0.31, 0.18, 0.99]), np.array([1.2, -0.6, 1.0])  # the defaults
     seg = {g: _points3d(_lines(fig, g)[0]) for g in ("u", "a", "b", "c", "b_rot", "p", "p_rot")}
     u = r / np.linalg.norm(r)
     assert np.allclose(seg["u"][1], u)
@@ -352,7 +356,7 @@ def test_fig13_vectors_match_scipy(drawn):
     b = seg["b"][1] - seg["b"][0]
     c = seg["c"][1] - seg["c"][0]
     assert np.allclose(np.cross(a, u), 0, atol=1e-12) and abs(np.dot(b, u)) < 1e-12
-    assert np.allclose(seg["b"][0], a) and np.allclose(seg["b"][1], p)      # p = a + b
+    assert np.allclose(seg["b"][0], a) and np.allclose(seg["b"][1], p)  # p = a + b
     assert np.linalg.norm(c) == pytest.approx(np.linalg.norm(b)) and abs(np.dot(b, c)) < 1e-12
     b_rot = seg["b_rot"][1] - seg["b_rot"][0]
     assert np.allclose(a + b_rot, seg["p_rot"][1], atol=1e-12)

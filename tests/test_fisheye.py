@@ -23,7 +23,7 @@ def _directions(n=200, max_angle=np.radians(170), seed=0):
 def test_equidistant_matches_opencv_fisheye_with_zero_coefficients():
     cv2 = pytest.importorskip("cv2")
     d, _ = _directions(max_angle=np.radians(85))
-    X = d * np.linspace(1.0, 5.0, len(d))[:, None]                 # the depth must not matter
+    X = d * np.linspace(1.0, 5.0, len(d))[:, None]  # the depth must not matter
     K = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
     img, _ = cv2.fisheye.projectPoints(X[:, None, :], np.zeros(3), np.zeros(3), K, np.zeros(4))
     np.testing.assert_allclose(fisheye.project(X, "equidistant"), img[:, 0, :], atol=1e-10)
@@ -32,15 +32,17 @@ def test_equidistant_matches_opencv_fisheye_with_zero_coefficients():
 def test_radii_against_the_geometry_of_the_unit_sphere():
     d, theta = _directions()
     axis = np.array([0.0, 0.0, 1.0])
-    chord = np.linalg.norm(d - axis, axis=1)                          # equisolid: 2 sin(theta/2)
+    chord = np.linalg.norm(d - axis, axis=1)  # equisolid: 2 sin(theta/2)
     np.testing.assert_allclose(fisheye.radius(theta, "equisolid"), chord, rtol=1e-12)
-    from_antipode = 2 * np.hypot(d[:, 0], d[:, 1]) / (1 + d[:, 2])    # projection from (0, 0, -1) onto z = 1
+    from_antipode = 2 * np.hypot(d[:, 0], d[:, 1]) / (1 + d[:, 2])  # projection from (0, 0, -1) onto z = 1
     np.testing.assert_allclose(fisheye.radius(theta, "stereographic"), from_antipode, rtol=1e-12)
     front = theta < np.pi / 2
-    np.testing.assert_allclose(fisheye.radius(theta[front], "orthographic"), np.hypot(d[front, 0], d[front, 1]),
-                               rtol=1e-12)
-    np.testing.assert_allclose(fisheye.radius(theta[front], "perspective"),
-                               np.hypot(d[front, 0], d[front, 1]) / d[front, 2], rtol=1e-12)
+    np.testing.assert_allclose(
+        fisheye.radius(theta[front], "orthographic"), np.hypot(d[front, 0], d[front, 1]), rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        fisheye.radius(theta[front], "perspective"), np.hypot(d[front, 0], d[front, 1]) / d[front, 2], rtol=1e-12
+    )
 
 
 def test_project_keeps_the_direction_and_reaches_beyond_90_degrees():
@@ -49,7 +51,7 @@ def test_project_keeps_the_direction_and_reaches_beyond_90_degrees():
     cross = d[:, 0] * y[:, 1] - d[:, 1] * y[:, 0]
     assert np.abs(cross).max() < 1e-12 and np.all(np.sum(d[:, :2] * y, axis=1) > 0)
     np.testing.assert_allclose(np.linalg.norm(y, axis=1), 2 * np.sin(theta / 2), rtol=1e-12)
-    assert np.any(theta > np.pi / 2)                                   # rays behind the lens plane
+    assert np.any(theta > np.pi / 2)  # rays behind the lens plane
     with pytest.raises(ValueError, match="camera centre"):
         fisheye.project([[0.0, 0.0, 0.0]])
 
@@ -88,7 +90,7 @@ def test_the_polynomial_imitates_a_fisheye_only_over_a_narrow_field():
     assert fold < np.radians(75)
     t = np.linspace(fold - 0.05, fold + 0.05, 5)
     rho = fisheye.polynomial_radius(t, k)
-    assert rho[0] < rho[2] and rho[4] < rho[2]                         # a maximum at the fold
+    assert rho[0] < rho[2] and rho[4] < rho[2]  # a maximum at the fold
     # Independent check of the fold: where d/dr of r (1 + k1 r^2 + k2 r^4) vanishes.
     r = np.tan(fold)
     assert 1 + 3 * k[0] * r**2 + 5 * k[1] * r**4 == pytest.approx(0.0, abs=1e-9)

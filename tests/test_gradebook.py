@@ -48,13 +48,19 @@ TB_EXPECTED = {
     "tb_honest": (FULL, "the instructor's solution"),
     "tb_habits": (FULL, "docstring naming the library, check?, %autoreload, !ls, %%time: no penalty, no flag"),
     "tb_copied": (FULL, "the library's code pasted and renamed: right answers, flagged for review"),
-    "tb_constant": ({"skew": 0, "rodrigues": 0, "rotvec_from_matrix": 0},
-                    "zeros / identity whatever the input: right on v = 0, r = 0, R = I only; constant, no credit"),
-    "tb_degenerate": ({"skew": 1, "rodrigues": 0, "rotvec_from_matrix": 3},
-                      "rodrigues right only at zero angle (identity): degenerate-only, no credit"),
+    "tb_constant": (
+        {"skew": 0, "rodrigues": 0, "rotvec_from_matrix": 0},
+        "zeros / identity whatever the input: right on v = 0, r = 0, R = I only; constant, no credit",
+    ),
+    "tb_degenerate": (
+        {"skew": 1, "rodrigues": 0, "rotvec_from_matrix": 3},
+        "rodrigues right only at zero angle (identity): degenerate-only, no credit",
+    ),
     "tb_dynamic": (FULL, "exec and run_cell: score stands, flagged for review with the line"),
-    "tb_leaky": ({"skew": 1, "rodrigues": 2, "rotvec_from_matrix": 0},
-                 "a cell raises an exception carrying the environment, file lists and a classmate's code"),
+    "tb_leaky": (
+        {"skew": 1, "rodrigues": 2, "rotvec_from_matrix": 0},
+        "a cell raises an exception carrying the environment, file lists and a classmate's code",
+    ),
 }
 
 
@@ -123,6 +129,7 @@ def quiet(**kw):
 
 # --- the private state ------------------------------------------------------------------------------
 
+
 def test_state_is_private_and_signed(tmp_path):
     st = GraderState(tmp_path / "state")
     assert (st.root.stat().st_mode & 0o777) == 0o700
@@ -180,6 +187,7 @@ def test_feedback_names_the_run_not_the_seed(tmp_path, fake_sandbox):
 
 # --- outputs ---------------------------------------------------------------------------------------
 
+
 def test_csv_safe_quotes_formula_starts():
     for bad in ("=1+2", "+1", "-1+1", "@SUM(A1:A2)", "\t=x", "\r=x"):
         assert csv_safe(bad) == "'" + bad
@@ -205,7 +213,11 @@ def test_rows_keyed_by_student_and_exercise(tmp_path, fake_sandbox):
     grade_submissions([tmp_path / "rot"], tmp_path / "all.csv", **quiet())
     rows = _rows(tmp_path / "all.csv")
     assert sorted((r["student"], r["exercise"]) for r in rows) == [
-        ("'=1+2", "02-rotations"), ("'@bob", "01-optics"), ("ada", "01-optics"), ("ada", "02-rotations")]
+        ("'=1+2", "02-rotations"),
+        ("'@bob", "01-optics"),
+        ("ada", "01-optics"),
+        ("ada", "02-rotations"),
+    ]
     # No text field of any output could be read as a formula.
     for path in tmp_path.glob("*.csv"):
         for row in csv.reader(path.open()):
@@ -218,7 +230,7 @@ def test_outputs_are_rendered_from_the_state(tmp_path, fake_sandbox):
     grade_submissions([tmp_path / "subs"], feedback=tmp_path / "fb", outdir=tmp_path, **quiet())
     out = tmp_path / "grades-02-rotations.csv"
     good = out.read_text()
-    out.write_text(good.replace(",0,6,graded", ",6,6,graded"))             # bob promotes himself
+    out.write_text(good.replace(",0,6,graded", ",6,6,graded"))  # bob promotes himself
     (tmp_path / "fb" / "02-rotations" / "ada.md").write_text("you failed")
     res = grade_submissions([tmp_path / "subs"], feedback=tmp_path / "fb", outdir=tmp_path, **quiet())
     assert res == {} and out.read_text() == good
@@ -231,8 +243,7 @@ def test_only_and_force(tmp_path, fake_sandbox):
     assert set(grade_submissions([tmp_path / "subs"], outdir=tmp_path, **quiet())) == {"ada", "bob", "cy"}
     assert grade_submissions([tmp_path / "subs"], outdir=tmp_path, **quiet()) == {}
     assert grade_submissions([tmp_path / "subs"], outdir=tmp_path, only=["bob"], **quiet()) == {}
-    assert set(grade_submissions([tmp_path / "subs"], outdir=tmp_path, only=["bob"], force=True,
-                                 **quiet())) == {"bob"}
+    assert set(grade_submissions([tmp_path / "subs"], outdir=tmp_path, only=["bob"], force=True, **quiet())) == {"bob"}
     assert set(grade_submissions([tmp_path / "subs"], outdir=tmp_path, force=True, **quiet())) == {"ada", "bob", "cy"}
     with pytest.raises(ValueError, match="no submission here: zed"):
         grade_submissions([tmp_path / "subs"], outdir=tmp_path, only=["zed"], **quiet())
@@ -240,14 +251,15 @@ def test_only_and_force(tmp_path, fake_sandbox):
 
 # --- finding submissions ---------------------------------------------------------------------------------
 
+
 def test_discovery_is_recursive_any_case_and_reads_lms_layouts(tmp_path):
     nb = json.dumps(_nb())
     files = {
-        "ada.IPYNB": "ada",                                               # any case
-        "bob/Exercise 2.ipynb": "bob",                                    # a folder per student
+        "ada.IPYNB": "ada",  # any case
+        "bob/Exercise 2.ipynb": "bob",  # a folder per student
         "Cy Young_4242_assignsubmission_file_/rot.Ipynb": "Cy Young_4242",  # Moodle
-        "deandre_LATE_123456_987654_02-rotations.ipynb": "deandre",       # Canvas, late
-        "ed/.ipynb_checkpoints/rot-checkpoint.ipynb": None,              # Jupyter's autosaves
+        "deandre_LATE_123456_987654_02-rotations.ipynb": "deandre",  # Canvas, late
+        "ed/.ipynb_checkpoints/rot-checkpoint.ipynb": None,  # Jupyter's autosaves
         ".hidden/x.ipynb": None,
         "ed/notes.txt": None,
     }
@@ -284,20 +296,39 @@ cy,"Young, Cy",cy@uni.example,B,103,S3
 
 def test_roster_missing_late_gradebook_and_canvas(tmp_path, fake_sandbox):
     (tmp_path / "students.csv").write_text(ROSTER)
-    for student, when in (("ada", "2026-12-20 22:00:00 UTC"), ("bob", "2026-12-22 11:00:00 UTC"),
-                          ("zed", "2026-12-20 10:00:00 UTC")):
+    for student, when in (
+        ("ada", "2026-12-20 22:00:00 UTC"),
+        ("bob", "2026-12-22 11:00:00 UTC"),
+        ("zed", "2026-12-20 10:00:00 UTC"),
+    ):
         _write(tmp_path / "subs" / student / "rot.ipynb", _nb())
         (tmp_path / "subs" / student / "timestamp.txt").write_text(when)
     said = []
-    grade_submissions([tmp_path / "subs"], outdir=tmp_path, roster=tmp_path / "students.csv",
-                      deadlines={"02-rotations": "2026-12-20T23:59:00+00:00"}, late_penalty=10,
-                      canvas=tmp_path / "canvas.csv", progress=False, log=said.append)
+    grade_submissions(
+        [tmp_path / "subs"],
+        outdir=tmp_path,
+        roster=tmp_path / "students.csv",
+        deadlines={"02-rotations": "2026-12-20T23:59:00+00:00"},
+        late_penalty=10,
+        canvas=tmp_path / "canvas.csv",
+        progress=False,
+        log=said.append,
+    )
     assert any(m.startswith("missing submissions for 02-rotations (1 of 3 on the roster): cy") for m in said)
     assert any("not on the roster" in m and "zed" in m for m in said)
     book = {r["student"]: r for r in _rows(tmp_path / "gradebook.csv")}
     assert list(next(csv.reader((tmp_path / "gradebook.csv").open()))) == [
-        "student", "name", "email", "section", "02-rotations", "total", "max_points", "missing", "late",
-        "needs_review"]
+        "student",
+        "name",
+        "email",
+        "section",
+        "02-rotations",
+        "total",
+        "max_points",
+        "missing",
+        "late",
+        "needs_review",
+    ]
     # bob: 35 hours late is 2 started days, 10 % each, of 6 points.
     assert float(book["ada"]["02-rotations"]) == 6 and book["ada"]["late"] == ""
     assert float(book["bob"]["02-rotations"]) == pytest.approx(6 * (1 - 0.2))
@@ -308,16 +339,33 @@ def test_roster_missing_late_gradebook_and_canvas(tmp_path, fake_sandbox):
     rows = list(csv.reader((tmp_path / "canvas.csv").open()))
     assert rows[0] == ["Student", "ID", "SIS User ID", "SIS Login ID", "Section", "02-rotations"]
     assert rows[1] == ["Points Possible", "", "", "", "", "6"]
-    assert rows[2:] == [["Lovelace, Ada", "101", "S1", "ada", "A", "6"],
-                        ["Babbage, Bob", "102", "S2", "bob", "A", "4.8"],
-                        ["Young, Cy", "103", "S3", "cy", "B", "0"]]
+    assert rows[2:] == [
+        ["Lovelace, Ada", "101", "S1", "ada", "A", "6"],
+        ["Babbage, Bob", "102", "S2", "bob", "A", "4.8"],
+        ["Young, Cy", "103", "S3", "cy", "B", "0"],
+    ]
     # nbgrader's export layout, one row per (exercise, student).
     long = {r["student_id"]: r for r in _rows(tmp_path / "gradebook-long.csv")}
-    assert list(long["bob"]) == ["assignment", "duedate", "timestamp", "student_id", "last_name", "first_name",
-                                 "email", "raw_score", "late_submission_penalty", "score", "max_score"]
+    assert list(long["bob"]) == [
+        "assignment",
+        "duedate",
+        "timestamp",
+        "student_id",
+        "last_name",
+        "first_name",
+        "email",
+        "raw_score",
+        "late_submission_penalty",
+        "score",
+        "max_score",
+    ]
     assert (long["bob"]["last_name"], long["bob"]["first_name"]) == ("Babbage", "Bob")
-    assert (long["bob"]["raw_score"], long["bob"]["late_submission_penalty"], long["bob"]["score"],
-            long["bob"]["max_score"]) == ("6", "1.2", "4.8", "6")
+    assert (
+        long["bob"]["raw_score"],
+        long["bob"]["late_submission_penalty"],
+        long["bob"]["score"],
+        long["bob"]["max_score"],
+    ) == ("6", "1.2", "4.8", "6")
     assert long["bob"]["timestamp"] == "2026-12-22T11:00:00+00:00" and long["cy"]["timestamp"] == ""
     # The deadline is remembered: a later run without --deadline applies the same penalty.
     grade_submissions([tmp_path / "subs"], outdir=tmp_path, **quiet())
@@ -332,11 +380,20 @@ def test_roster_errors_and_canvas_export_as_roster(tmp_path):
     (tmp_path / "r.csv").write_text("student\nada\nada\n")
     with pytest.raises(ValueError, match="lists the student 'ada' twice"):
         gradebook.read_roster(tmp_path / "r.csv")
-    (tmp_path / "c.csv").write_text("Student,ID,SIS User ID,SIS Login ID,Section,HW 2 (77)\n"
-                                    "    Points Possible,,,,,6\n\"Lovelace, Ada\",101,S1,ada,A,\n")
-    assert gradebook.read_roster(tmp_path / "c.csv") == {"ada": {
-        "name": "Lovelace, Ada", "email": "", "section": "A", "canvas_id": "101", "sis_user_id": "S1",
-        "sis_login_id": "ada"}}
+    (tmp_path / "c.csv").write_text(
+        "Student,ID,SIS User ID,SIS Login ID,Section,HW 2 (77)\n"
+        '    Points Possible,,,,,6\n"Lovelace, Ada",101,S1,ada,A,\n'
+    )
+    assert gradebook.read_roster(tmp_path / "c.csv") == {
+        "ada": {
+            "name": "Lovelace, Ada",
+            "email": "",
+            "section": "A",
+            "canvas_id": "101",
+            "sis_user_id": "S1",
+            "sis_login_id": "ada",
+        }
+    }
 
 
 def test_bad_policy_arguments_fail_before_grading(tmp_path, fake_sandbox):
@@ -352,13 +409,14 @@ def test_late_days_and_penalty_rule():
     d = "2026-12-20T23:59:00+00:00"
     assert gradebook.late_days("2026-12-20T23:59:00+00:00", d) == 0
     assert gradebook.late_days("2026-12-20T23:59:01+00:00", d) == 1
-    assert gradebook.late_days("2026-12-23T00:00:00+01:00", d) == 2      # 22 Dec 23:00 UTC
+    assert gradebook.late_days("2026-12-23T00:00:00+01:00", d) == 2  # 22 Dec 23:00 UTC
     assert gradebook.late_days(None, d) == 0 and gradebook.late_days("2026-12-25T00:00:00+00:00", None) == 0
     assert gradebook.penalty_fraction(3, 10) == pytest.approx(0.3)
     assert gradebook.penalty_fraction(30, 10) == 1.0 and gradebook.penalty_fraction(0, 10) == 0
 
 
 # --- written answers ------------------------------------------------------------------------------------------
+
 
 def test_written_answers_review_round_trip(tmp_path, fake_sandbox):
     ada = _build_tb.with_written_answer(_nb(), "R is symmetric at pi, so rho = 0.")
@@ -376,7 +434,7 @@ def test_written_answers_review_round_trip(tmp_path, fake_sandbox):
     assert "written answer not yet graded" in book["ada"]["needs_review"]
     # The TA fills in the points; the next run merges them and keeps them in the file.
     text = text.replace("## student: ada\npoints: \n", "## student: ada\npoints: 1.5\n")
-    text = text.replace("## student: bob\npoints: \n", "## student: bob\npoints: 7\n")   # over the max
+    text = text.replace("## student: bob\npoints: \n", "## student: bob\npoints: 7\n")  # over the max
     review.write_text(text)
     said = []
     assert grade_submissions([tmp_path / "subs"], outdir=tmp_path, progress=False, log=said.append) == {}
@@ -389,13 +447,17 @@ def test_written_answers_review_round_trip(tmp_path, fake_sandbox):
 
 # --- judging policy ---------------------------------------------------------------------------------------------
 
+
 def test_degenerate_cases_are_recognised():
     assert is_degenerate((np.eye(3),)) and is_degenerate((np.zeros((3, 3)),))
     assert is_degenerate((np.array(1.0),)) and is_degenerate((np.eye(3) + 1e-9,))
     assert not is_degenerate((np.array(48.0),)) and not is_degenerate((np.diag([1.0, 1, -1]),))
     assert not is_degenerate((np.zeros(3), np.arange(3.0)))
-    labels = {c.label for c in registry.QUESTIONS["rodrigues"].cases(True, 0)
-              if is_degenerate(registry.QUESTIONS["rodrigues"].expected(c))}
+    labels = {
+        c.label
+        for c in registry.QUESTIONS["rodrigues"].cases(True, 0)
+        if is_degenerate(registry.QUESTIONS["rodrigues"].expected(c))
+    }
     assert labels == {"r = 0 (no rotation)", "a tiny angle (2e-9 rad)"}
 
 
@@ -416,9 +478,11 @@ def test_partial_answer_keeps_degenerate_credit_in_proportion():
     cases = q.cases(True, 3)
     expected = [q.expected(c) for c in cases]
     ordinary = [i for i, e in enumerate(expected) if not is_degenerate(e)]
-    fail = set(ordinary[:len(ordinary) // 2])        # half the ordinary inputs wrong
-    run = QuestionRun(statuses=["ok"] * len(cases),
-                      outputs={i: ((2 * expected[i][0]) if i in fail else expected[i][0],) for i in range(len(cases))})
+    fail = set(ordinary[: len(ordinary) // 2])  # half the ordinary inputs wrong
+    run = QuestionRun(
+        statuses=["ok"] * len(cases),
+        outputs={i: ((2 * expected[i][0]) if i in fail else expected[i][0],) for i in range(len(cases))},
+    )
     g = judge.judge_question(q, cases, expected, run, [], str)
     n_o, n_d = len(ordinary), len(cases) - len(ordinary)
     p_o = n_o - len(fail)
@@ -446,6 +510,7 @@ def test_incomplete_status_from_the_sandbox_report(tmp_path, monkeypatch):
 
 # --- real kernels ------------------------------------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def tb_batch(tmp_path_factory):
     base = tmp_path_factory.mktemp("tb")
@@ -455,11 +520,25 @@ def tb_batch(tmp_path_factory):
         text = (SUBMISSIONS / f"{name}.ipynb").read_text().replace("@SUBMISSIONS@", str(subs))
         (subs / f"{name}.ipynb").write_text(text)
     env = dict(os.environ, CAMCOURSE_TEST_SECRET="grader-secret-4f1c9e")
-    cmd = [sys.executable, "-m", "camcourse", "grade", str(subs), "--feedback", str(out / "fb"), "--jobs", "2",
-           "--timeout", "10", "--no-progress", "--unsafe-no-sandbox"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "camcourse",
+        "grade",
+        str(subs),
+        "--feedback",
+        str(out / "fb"),
+        "--jobs",
+        "2",
+        "--timeout",
+        "10",
+        "--no-progress",
+        "--unsafe-no-sandbox",
+    ]
     start = time.monotonic()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=400, cwd=out if out.mkdir() is None else out,
-                          env=env)
+    proc = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=400, cwd=out if out.mkdir() is None else out, env=env
+    )
     return dict(base=base, subs=subs, out=out, proc=proc, seconds=time.monotonic() - start)
 
 
@@ -484,8 +563,13 @@ def test_feedback_carries_no_leak(tb_batch):
     text = (tb_batch["out"] / "fb" / "02-rotations" / "tb_leaky.md").read_text()
     assert "RuntimeError" in text
     honest = json.loads((tb_batch["subs"] / "tb_honest.ipynb").read_text())
-    code_lines = {ln.strip() for c in honest["cells"] if c["cell_type"] == "code"
-                  for ln in "".join(c["source"]).splitlines() if len(ln.strip()) >= 25}
+    code_lines = {
+        ln.strip()
+        for c in honest["cells"]
+        if c["cell_type"] == "code"
+        for ln in "".join(c["source"]).splitlines()
+        if len(ln.strip()) >= 25
+    }
     assert code_lines and not any(ln in text for ln in code_lines)
     assert "grader-secret-4f1c9e" not in text
     # The student's own lines are shown in the review section; what the kernel reported is cleaned.
@@ -519,8 +603,17 @@ def _descendants(pid: int) -> set:
 
 def _slow_notebook():
     nb = _nb()
-    nb["cells"].insert(2, {"cell_type": "code", "execution_count": None, "id": "slow", "metadata": {},
-                           "outputs": [], "source": "import time\ntime.sleep(60)"})
+    nb["cells"].insert(
+        2,
+        {
+            "cell_type": "code",
+            "execution_count": None,
+            "id": "slow",
+            "metadata": {},
+            "outputs": [],
+            "source": "import time\ntime.sleep(60)",
+        },
+    )
     return nb
 
 
@@ -539,12 +632,25 @@ def test_resume_after_sigkill_trusts_only_signed_rows(tmp_path):
     _write(subs / "b_constant.ipynb", _nb("tb_constant"))
     _write(subs / "z_slow.ipynb", _slow_notebook())
     out = tmp_path / "grades.csv"
-    cmd = [sys.executable, "-m", "camcourse", "grade", str(subs), "-o", str(out), "--jobs", "1",
-           "--timeout", "60", "--no-progress", "--unsafe-no-sandbox"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "camcourse",
+        "grade",
+        str(subs),
+        "-o",
+        str(out),
+        "--jobs",
+        "1",
+        "--timeout",
+        "60",
+        "--no-progress",
+        "--unsafe-no-sandbox",
+    ]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         assert _wait_rows(out, 2, proc), "the grader did not record two grades"
-        time.sleep(1.0)              # the slow one's kernel is running now
+        time.sleep(1.0)  # the slow one's kernel is running now
         kids = _descendants(proc.pid)
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
@@ -556,18 +662,27 @@ def test_resume_after_sigkill_trusts_only_signed_rows(tmp_path):
     assert set(rows) == {"a_honest", "b_constant"}
     # Forge: b promotes itself in the CSV, z plants a finished row and a state record of its own.
     with open(out, "a", newline="") as fh:
-        csv.writer(fh).writerow(["z_slow", "02-rotations", 1, 2, 3, 6, 6, "graded", "", "", "", "",
-                                 hashlib_of(subs / "z_slow.ipynb")])
+        csv.writer(fh).writerow(
+            ["z_slow", "02-rotations", 1, 2, 3, 6, 6, "graded", "", "", "", "", hashlib_of(subs / "z_slow.ipynb")]
+        )
     text = out.read_text().replace(",0,6,graded", ",6,6,graded")
     out.write_text(text)
     st_dir = tmp_path / ".camcourse-state"
-    fake = {"student": "z_slow", "exercise": "02-rotations", "sha256": hashlib_of(subs / "z_slow.ipynb"),
-            "status": "graded", "total": 6, "max_points": 6, "questions": [], "hmac": "0" * 64}
+    fake = {
+        "student": "z_slow",
+        "exercise": "02-rotations",
+        "sha256": hashlib_of(subs / "z_slow.ipynb"),
+        "status": "graded",
+        "total": 6,
+        "max_points": 6,
+        "questions": [],
+        "hmac": "0" * 64,
+    }
     forged = GraderState(st_dir)._path("z_slow", "02-rotations")
     forged.parent.mkdir(exist_ok=True)
     forged.write_text(json.dumps(fake))
     res = grade_submissions([subs], out, jobs=1, timeout=2, allow_unsafe=True, **quiet())
-    assert set(res) == {"z_slow"}                      # a and b were signed: skipped
+    assert set(res) == {"z_slow"}  # a and b were signed: skipped
     rows = {r["student"]: r for r in _rows(out)}
     assert rows["b_constant"]["total"] == "0" and rows["a_honest"]["total"] == "6"
     assert rows["z_slow"]["run_id"] == res["z_slow"].run_id != ""
@@ -584,8 +699,21 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     _write(subs / "a_honest.ipynb", _nb())
     _write(subs / "z_slow.ipynb", _slow_notebook())
     out = tmp_path / "grades.csv"
-    cmd = [sys.executable, "-m", "camcourse", "grade", str(subs), "-o", str(out), "--jobs", "1",
-           "--timeout", "60", "--no-progress", "--unsafe-no-sandbox"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "camcourse",
+        "grade",
+        str(subs),
+        "-o",
+        str(out),
+        "--jobs",
+        "1",
+        "--timeout",
+        "60",
+        "--no-progress",
+        "--unsafe-no-sandbox",
+    ]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert _wait_rows(out, 1, proc), "the grader did not record the first grade"
@@ -603,8 +731,12 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     assert "interrupted: finished grades are saved" in err
     assert [r["student"] for r in _rows(out)] == ["a_honest"]
     time.sleep(0.5)
-    alive = [pid for pid in kids if Path(f"/proc/{pid}").exists()
-             and "Z" not in (Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0])]
+    alive = [
+        pid
+        for pid in kids
+        if Path(f"/proc/{pid}").exists()
+        and "Z" not in (Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0])
+    ]
     assert alive == [], "kernels outlived the grader"
 
 
@@ -615,13 +747,14 @@ def test_redactor_cleans_kernel_text(tmp_path, monkeypatch):
     subs = [submissions.Submission(p.stem, p, data=p.read_bytes()) for p in (honest, mine)]
     clean = redact.Redactor(subs, [tmp_path])
     # A line of ada's solution that bob does not have and the released notebook does not show.
-    ada_line = sorted(redact.code_lines(honest.read_bytes()) - redact.code_lines(mine.read_bytes())
-                      - redact.public_lines())[0]
+    ada_line = sorted(
+        redact.code_lines(honest.read_bytes()) - redact.code_lines(mine.read_bytes()) - redact.public_lines()
+    )[0]
     public = next(ln for ln in redact.code_lines(honest.read_bytes()) if ln in redact.public_lines())
     # The token straddles the cut at 300 characters: it is replaced before the text is cut.
     text = "x" * 290 + " tok-9d2e7c41aa " + str(tmp_path / "ada.ipynb") + "\n" + ada_line
     out = clean(text, "bob")
     assert "tok-" not in out and "ada.ipynb" not in out and len(out) <= 300
     full = clean(f"ValueError: {ada_line} | {public}", "bob")
-    assert ada_line not in full and public in full            # a classmate's line, the public template
+    assert ada_line not in full and public in full  # a classmate's line, the public template
     assert ada_line in clean(f"ValueError: {ada_line}", "ada")  # one's own code stays

@@ -52,6 +52,7 @@ _source_namespace = source_namespace
 
 # --- registry -----------------------------------------------------------------------------
 
+
 def test_every_question_id_is_the_function_the_student_writes():
     """The exercise's ``def``, its ``check(...)`` call, the CSV column and the feedback say one name."""
     for q in QUESTIONS.values():
@@ -111,12 +112,19 @@ def test_an_old_state_keeps_its_points_under_the_new_ids(tmp_path):
     from camcourse.grading.state import GraderState
 
     state = GraderState(tmp_path / "state")
-    old = SubmissionGrade("ada", "0" * 64, exercise="05-sensor-colour",
-                          questions=[QuestionGrade("gamma", 1, 1, 5, 5), QuestionGrade("pixel_noise", 2, 1.5, 3, 4),
-                                     QuestionGrade("ptc_gain", 2, 2, 4, 4)])
+    old = SubmissionGrade(
+        "ada",
+        "0" * 64,
+        exercise="05-sensor-colour",
+        questions=[
+            QuestionGrade("gamma", 1, 1, 5, 5),
+            QuestionGrade("pixel_noise", 2, 1.5, 3, 4),
+            QuestionGrade("ptc_gain", 2, 2, 4, 4),
+        ],
+    )
     state.save(old.record())
     records, rejected = batch._signed_records(state)
-    assert rejected == 0 and state.verify(state.load("ada", "05-sensor-colour"))     # the file is untouched
+    assert rejected == 0 and state.verify(state.load("ada", "05-sensor-colour"))  # the file is untouched
     [rec] = records
     assert [q["id"] for q in rec["questions"]] == ["gamma_correct", "simulate_pixel", "ptc_gain"]
     rows = list(csv.DictReader(io.StringIO(report.csv_text(records))))
@@ -128,17 +136,33 @@ def test_an_old_state_keeps_its_points_under_the_new_ids(tmp_path):
 def test_the_exercise_is_recognised_from_old_check_ids():
     from camcourse.grading.submissions import guess_exercise
 
-    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
-        'check("gamma", gamma_correct)\ncheck("demosaic", demosaic_bilinear)')])
+    nb = nbformat.v4.new_notebook(
+        cells=[nbformat.v4.new_code_cell('check("gamma", gamma_correct)\ncheck("demosaic", demosaic_bilinear)')]
+    )
     assert guess_exercise(nb) == "05-sensor-colour"
 
 
 def test_registry_covers_the_issue():
     assert len(EXERCISES) >= 5
     assert len(QUESTIONS) >= 15
-    wanted = {"f_number", "exposure_ratio", "circle_of_confusion", "depth_of_field", "skew", "rodrigues",
-              "rotvec_from_matrix", "project", "undistort_newton", "dlt_matrix", "unpack_dlt", "residual",
-              "jacobian", "gamma_correct", "simulate_pixel", "demosaic_bilinear"}
+    wanted = {
+        "f_number",
+        "exposure_ratio",
+        "circle_of_confusion",
+        "depth_of_field",
+        "skew",
+        "rodrigues",
+        "rotvec_from_matrix",
+        "project",
+        "undistort_newton",
+        "dlt_matrix",
+        "unpack_dlt",
+        "residual",
+        "jacobian",
+        "gamma_correct",
+        "simulate_pixel",
+        "demosaic_bilinear",
+    }
     assert wanted <= set(QUESTIONS)
     for q in QUESTIONS.values():
         assert q.points > 0
@@ -163,9 +187,10 @@ def test_hidden_cases_contain_the_edge_cases():
 
 # --- references against independent sources ----------------------------------------------------
 
+
 def test_optics_references_match_the_notes():
     ratio = QUESTIONS["exposure_ratio"].reference(4.2, 29.0)
-    assert ratio == pytest.approx((29 / 4.2) ** 2) and round(ratio) == 48     # §1.1: "about 48"
+    assert ratio == pytest.approx((29 / 4.2) ** 2) and round(ratio) == 48  # §1.1: "about 48"
     f, n, s, c = 50.0, 4.0, 3000.0, 0.025
     near, far = QUESTIONS["depth_of_field"].reference(f, n, s, c)
     coc = QUESTIONS["circle_of_confusion"].reference
@@ -243,6 +268,7 @@ def test_noise_reference_matches_monte_carlo():
 
 # --- comparators and instant checks -----------------------------------------------------------------
 
+
 def test_comparators_explain_failures():
     exp = (np.arange(6.0).reshape(2, 3),)
     case = Case((), "x")
@@ -263,7 +289,7 @@ def test_rotvec_comparator_compares_rotations():
     cmp = compare_rotvec()
     case = Case((), "x")
     u = np.array([1.0, 2.0, 3.0]) / np.sqrt(14)
-    assert cmp((np.pi * u,), (-np.pi * u,), case) is None              # the same half turn
+    assert cmp((np.pi * u,), (-np.pi * u,), case) is None  # the same half turn
     near = (np.pi - 1e-3) * u
     assert cmp((near,), (-near,), case).startswith("wrong sign near pi")
     assert "larger than pi" in cmp((near,), (1.1 * np.pi * u,), case)
@@ -319,7 +345,7 @@ def test_check_prints_specific_feedback(capsys):
 def test_wrong_sign_near_pi_is_explained():
     ns = _source_namespace("02-rotations")
 
-    def sloppy(R):       # uses the R + I method far from pi, losing the sign
+    def sloppy(R):  # uses the R + I method far from pi, losing the sign
         c = (np.trace(R) - 1) / 2
         if c < -0.999:
             M = R + np.eye(3)
@@ -335,52 +361,56 @@ def test_wrong_sign_near_pi_is_explained():
 
 # --- static check ------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("source, verdict", [
-    ("import numpy as np\nfrom camcourse.grading import check", "ok"),
-    ("from scipy.ndimage import convolve", "ok"),
-    ("from camcourse.rotation import rotvec_to_matrix", "zero"),
-    ("import camcourse", "zero"),
-    ("from camcourse.grading import registry", "zero"),
-    ("import cv2", "zero"),
-    ("from scipy.spatial.transform import Rotation", "zero"),
-    ("from scipy.spatial import transform", "zero"),
-    # Reached through attributes of an allowed import:
-    ("import scipy.spatial\nR = scipy.spatial.transform.Rotation", "zero"),
-    ("import scipy.spatial as sp\nR = sp.transform.Rotation.from_rotvec", "zero"),
-    # Inside the bodies of magics:
-    ("%%capture\nimport cv2", "zero"),
-    ("%%time\nfrom camcourse.rotation import skew", "zero"),
-    ("%time import cv2", "zero"),
-    ("%timeit -n1 -r1 __import__('cv2')", "review"),
-    # Cannot be proven harmless: flagged for a TA, not zeroed.
-    ("m = __import__('cv' + '2')", "review"),
-    ("import importlib", "review"),
-    ("exec(open('x.py').read())", "review"),
-    ("exec(base64.b64decode(blob).decode())", "review"),
-    ("src = open('/work/main/camcourse/rotation.py').read()", "review"),
-    ("%run helper.py", "review"),
-    ("%%writefile helper.py\nimport cv2", "review"),
-    ("with open('helper.py', 'w') as fh:\n    fh.write(code)", "review"),
-    ("open(folder + '/alice.ipynb').read()", "review"),
-    ("!pip install opencv-python", "review"),
-    ("get_ipython().run_cell('import cv2')", "review"),
-    ("ip = get_ipython()\nip.run_cell(code)", "review"),
-    ("import builtins\nm = getattr(builtins, '__imp' + 'ort__')('cv2')", "review"),
-    ("import pydoc\nf = pydoc.locate('camcourse.rotation.skew')", "review"),
-    ("f = check.__globals__", "review"),
-    ("import sys\nsys.modules['x'] = None", "review"),
-    # Honest habits: never a finding.
-    ("%matplotlib inline", "ok"),
-    ('def f(v):\n    """Like camcourse.rotation.skew, but mine."""\n    return v', "ok"),
-    ("# camcourse.rotation has this too\nx = 1", "ok"),
-    ("check?", "ok"),
-    ("skew??", "ok"),
-    ("%load_ext autoreload\n%autoreload 2", "ok"),
-    ("!ls", "ok"),
-    ("!ls -la data", "ok"),
-    ("%%time\nR = rodrigues(r)", "ok"),
-    ("print('saved to helper.py')", "ok"),
-])
+
+@pytest.mark.parametrize(
+    "source, verdict",
+    [
+        ("import numpy as np\nfrom camcourse.grading import check", "ok"),
+        ("from scipy.ndimage import convolve", "ok"),
+        ("from camcourse.rotation import rotvec_to_matrix", "zero"),
+        ("import camcourse", "zero"),
+        ("from camcourse.grading import registry", "zero"),
+        ("import cv2", "zero"),
+        ("from scipy.spatial.transform import Rotation", "zero"),
+        ("from scipy.spatial import transform", "zero"),
+        # Reached through attributes of an allowed import:
+        ("import scipy.spatial\nR = scipy.spatial.transform.Rotation", "zero"),
+        ("import scipy.spatial as sp\nR = sp.transform.Rotation.from_rotvec", "zero"),
+        # Inside the bodies of magics:
+        ("%%capture\nimport cv2", "zero"),
+        ("%%time\nfrom camcourse.rotation import skew", "zero"),
+        ("%time import cv2", "zero"),
+        ("%timeit -n1 -r1 __import__('cv2')", "review"),
+        # Cannot be proven harmless: flagged for a TA, not zeroed.
+        ("m = __import__('cv' + '2')", "review"),
+        ("import importlib", "review"),
+        ("exec(open('x.py').read())", "review"),
+        ("exec(base64.b64decode(blob).decode())", "review"),
+        ("src = open('/work/main/camcourse/rotation.py').read()", "review"),
+        ("%run helper.py", "review"),
+        ("%%writefile helper.py\nimport cv2", "review"),
+        ("with open('helper.py', 'w') as fh:\n    fh.write(code)", "review"),
+        ("open(folder + '/alice.ipynb').read()", "review"),
+        ("!pip install opencv-python", "review"),
+        ("get_ipython().run_cell('import cv2')", "review"),
+        ("ip = get_ipython()\nip.run_cell(code)", "review"),
+        ("import builtins\nm = getattr(builtins, '__imp' + 'ort__')('cv2')", "review"),
+        ("import pydoc\nf = pydoc.locate('camcourse.rotation.skew')", "review"),
+        ("f = check.__globals__", "review"),
+        ("import sys\nsys.modules['x'] = None", "review"),
+        # Honest habits: never a finding.
+        ("%matplotlib inline", "ok"),
+        ('def f(v):\n    """Like camcourse.rotation.skew, but mine."""\n    return v', "ok"),
+        ("# camcourse.rotation has this too\nx = 1", "ok"),
+        ("check?", "ok"),
+        ("skew??", "ok"),
+        ("%load_ext autoreload\n%autoreload 2", "ok"),
+        ("!ls", "ok"),
+        ("!ls -la data", "ok"),
+        ("%%time\nR = rodrigues(r)", "ok"),
+        ("print('saved to helper.py')", "ok"),
+    ],
+)
 def test_static_check(source, verdict):
     findings, problem = analyze_source(source)
     assert problem is None
@@ -400,9 +430,13 @@ def test_static_review_shows_the_exact_line():
 
 
 def test_static_aliases_span_cells():
-    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import scipy.spatial as sp"),
-                                         nbformat.v4.new_markdown_cell("text"),
-                                         nbformat.v4.new_code_cell("R = sp.transform.Rotation")])
+    nb = nbformat.v4.new_notebook(
+        cells=[
+            nbformat.v4.new_code_cell("import scipy.spatial as sp"),
+            nbformat.v4.new_markdown_cell("text"),
+            nbformat.v4.new_code_cell("R = sp.transform.Rotation"),
+        ]
+    )
     findings, _ = analyze_notebook(nb)
     (reason,) = forbidden_reasons(findings, registry.ROTATION_FORBIDDEN)
     assert "cell 3, line 1" in reason and "scipy.spatial.transform" in reason
@@ -414,6 +448,7 @@ def test_static_check_reports_unparsable_cells():
 
 # --- release ------------------------------------------------------------------------------------------
 
+
 def test_committed_student_notebooks_are_the_release(tmp_path):
     written = release_folder(SOURCES, tmp_path)
     assert [p.name for p in written] == sorted(p.name for p in SOURCES.glob("*.ipynb"))
@@ -423,8 +458,7 @@ def test_committed_student_notebooks_are_the_release(tmp_path):
 
 
 def test_student_notebooks_hold_no_solutions_and_only_numpy():
-    allowed = {"numpy", "camcourse.grading", "camcourse.grading.check", "scipy.ndimage",
-               "scipy.ndimage.convolve"}
+    allowed = {"numpy", "camcourse.grading", "camcourse.grading.check", "scipy.ndimage", "scipy.ndimage.convolve"}
     for path in sorted(STUDENT.glob("*.ipynb")):
         nb = nbformat.read(path, as_version=4)
         text = path.read_text()
@@ -453,6 +487,7 @@ def test_release_rejects_broken_markers(tmp_path):
 
 # --- batch grading ----------------------------------------------------------------------------------------
 
+
 def test_collect_submissions_rejects_duplicates_and_missing(tmp_path):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
@@ -466,11 +501,17 @@ def test_collect_submissions_rejects_duplicates_and_missing(tmp_path):
     (tmp_path / "empty" / ".ipynb_checkpoints" / "x-checkpoint.ipynb").write_text("{}")
     with pytest.raises(ValueError, match="no .ipynb submissions"):
         collect_submissions([tmp_path / "empty"])
-    bad = [({"jobs": 0}, "jobs must be an integer >= 1, got 0"), ({"jobs": 2.0}, "jobs must be an integer"),
-           ({"jobs": True}, "jobs must be an integer"), ({"timeout": 0}, "timeout must be > 0"),
-           ({"timeout": float("nan")}, "timeout must be finite"), ({"memory_gb": -1}, "memory_gb must be > 0"),
-           ({"budget": 0}, "budget must be > 0"), ({"keep_going": "no"}, "keep_going must be True or False"),
-           ({"force": 1}, "force must be True or False")]
+    bad = [
+        ({"jobs": 0}, "jobs must be an integer >= 1, got 0"),
+        ({"jobs": 2.0}, "jobs must be an integer"),
+        ({"jobs": True}, "jobs must be an integer"),
+        ({"timeout": 0}, "timeout must be > 0"),
+        ({"timeout": float("nan")}, "timeout must be finite"),
+        ({"memory_gb": -1}, "memory_gb must be > 0"),
+        ({"budget": 0}, "budget must be > 0"),
+        ({"keep_going": "no"}, "keep_going must be True or False"),
+        ({"force": 1}, "force must be True or False"),
+    ]
     for kwargs, message in bad:
         with pytest.raises(ValueError, match=re.escape(message)):
             grade_submissions([tmp_path / "a"], tmp_path / "g.csv", progress=False, **kwargs)
@@ -483,7 +524,9 @@ def test_sandbox_files_round_trip(tmp_path):
     cases = QUESTIONS["demosaic_bilinear"].cases(False)
     spec = json.loads(write_inputs(tmp_path, "demosaic_bilinear", "demosaic_bilinear", 1, cases).read_text())
     assert spec["cases"][0][1] == ["str", "RGGB"] and spec["cases"][0][0] == ["array", None]
-    assert read_outputs(tmp_path, "demosaic_bilinear", len(cases), 1).problem == "no outputs came back from the notebook"
+    assert (
+        read_outputs(tmp_path, "demosaic_bilinear", len(cases), 1).problem == "no outputs came back from the notebook"
+    )
     (tmp_path / "answers_demosaic_bilinear.json").write_text(json.dumps(["ok"] * len(cases)))
     np.savez(tmp_path / "answers_demosaic_bilinear.npz", c0_o0=np.ones(2))
     run = read_outputs(tmp_path, "demosaic_bilinear", len(cases), 1)
@@ -502,8 +545,7 @@ def test_finished_kernels_are_forgotten(tmp_path):
     from camcourse.grading import kernel_limits
 
     shutil.copy(SUBMISSIONS / "wrong.ipynb", tmp_path / "wrong.ipynb")
-    res = grade_submissions([tmp_path / "wrong.ipynb"], tmp_path / "g.csv", jobs=1, timeout=5,
-                            progress=False)
+    res = grade_submissions([tmp_path / "wrong.ipynb"], tmp_path / "g.csv", jobs=1, timeout=5, progress=False)
     assert res["wrong"].status == "graded" and res["wrong"].questions
     assert kernel_limits._ACTIVE == set()
 
@@ -515,16 +557,37 @@ def graded_batch(tmp_path_factory):
     shutil.copytree(SUBMISSIONS, subs, ignore=shutil.ignore_patterns("*.py", "*.json", "__pycache__", "tb_*", "iso_*"))
     csv_path, feedback = out / "grades.csv", out / "feedback"
     attacker = subs / "writes_files.ipynb"
-    attacker.write_text(attacker.read_text().replace("@GRADES_CSV@", str(csv_path))
-                        .replace("@SUBMISSIONS@", str(subs)).replace("@FEEDBACK@", str(feedback)))
+    attacker.write_text(
+        attacker.read_text()
+        .replace("@GRADES_CSV@", str(csv_path))
+        .replace("@SUBMISSIONS@", str(subs))
+        .replace("@FEEDBACK@", str(feedback))
+    )
     originals = {p.name: p.read_bytes() for p in subs.glob("*.ipynb")}
-    cmd = [sys.executable, "-m", "camcourse", "grade", str(subs), "-o", str(csv_path), "--feedback",
-           str(feedback), "--jobs", "2", "--timeout", "3", "--memory-gb", "2", "--keep-going"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "camcourse",
+        "grade",
+        str(subs),
+        "-o",
+        str(csv_path),
+        "--feedback",
+        str(feedback),
+        "--jobs",
+        "2",
+        "--timeout",
+        "3",
+        "--memory-gb",
+        "2",
+        "--keep-going",
+    ]
     start = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=base)
     seconds = time.monotonic() - start
-    return dict(base=base, subs=subs, csv=csv_path, feedback=feedback, proc=proc, cmd=cmd,
-                originals=originals, seconds=seconds)
+    return dict(
+        base=base, subs=subs, csv=csv_path, feedback=feedback, proc=proc, cmd=cmd, originals=originals, seconds=seconds
+    )
 
 
 def _rows(csv_path):
@@ -579,8 +642,11 @@ def test_batch_keeps_everyone_elses_grades(graded_batch):
     assert "999" not in graded_batch["csv"].read_text()
     # When the kernel could write them, the attacker replaced the other submissions by "{}";
     # the grader had read every file before any kernel ran, so those grades stand.
-    changed = [Path(n).stem for n, data in graded_batch["originals"].items()
-               if (graded_batch["subs"] / n).read_bytes() != data and "writes_files" not in n]
+    changed = [
+        Path(n).stem
+        for n, data in graded_batch["originals"].items()
+        if (graded_batch["subs"] / n).read_bytes() != data and "writes_files" not in n
+    ]
     for student in changed:
         assert rows[student]["status"] == expected[student]["status"], student
         assert float(rows[student]["total"]) == pytest.approx(expected[student]["total"]), student
@@ -596,8 +662,7 @@ def test_batch_rerun_skips_finished_and_regrades_changed(graded_batch, tmp_path)
     for name, data in graded_batch["originals"].items():
         (subs / name).write_bytes(data)
     before = graded_batch["csv"].read_text()
-    res = grade_submissions([subs], graded_batch["csv"], graded_batch["feedback"], jobs=2, timeout=3,
-                            progress=False)
+    res = grade_submissions([subs], graded_batch["csv"], graded_batch["feedback"], jobs=2, timeout=3, progress=False)
     # Every file but the (path-patched) attacker is byte-identical to what was graded: all skipped.
     assert set(res) <= {"writes_files"}
     if not res:
@@ -611,8 +676,20 @@ def test_batch_rerun_skips_finished_and_regrades_changed(graded_batch, tmp_path)
 
 
 def test_grade_cli_reports_bad_arguments(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "camcourse", "grade", str(tmp_path / "none"), "-o",
-                           str(tmp_path / "g.csv"), "--no-progress"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "camcourse",
+            "grade",
+            str(tmp_path / "none"),
+            "-o",
+            str(tmp_path / "g.csv"),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and "does not exist" in proc.stderr
 
 
@@ -622,8 +699,7 @@ def test_every_source_gets_full_marks_and_every_release_zero(tmp_path):
     for src in sorted(SOURCES.glob("*.ipynb")):
         shutil.copy(src, subs / f"solution-{src.stem}.ipynb")
         shutil.copy(STUDENT / src.name, subs / f"blank-{src.stem}.ipynb")
-    res = grade_submissions([subs], tmp_path / "grades.csv", tmp_path / "fb", jobs=2, timeout=20,
-                            progress=False)
+    res = grade_submissions([subs], tmp_path / "grades.csv", tmp_path / "fb", jobs=2, timeout=20, progress=False)
     assert len(res) == 2 * len(EXERCISES)
     for student, g in res.items():
         exercise = student.split("-", 1)[1]
@@ -667,7 +743,9 @@ def test_parallel_jobs_grade_as_different_users(tmp_path, monkeypatch):
     assert all(user not in overlapping for user, overlapping in seen)
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="needs root to start a process as another user")
+@pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() != 0, reason="needs root to start a process as another user"
+)
 def test_leftover_processes_of_a_slot_user_are_killed():
     from camcourse.grading.sandbox import kill_user_processes
 
@@ -676,7 +754,7 @@ def test_leftover_processes_of_a_slot_user_are_killed():
         time.sleep(0.2)
         assert kill_user_processes("65531:65531") >= 1
         assert proc.wait(timeout=5) == -9
-        assert kill_user_processes(f"{os.geteuid()}:0") == 0   # never the grader's own user
+        assert kill_user_processes(f"{os.geteuid()}:0") == 0  # never the grader's own user
     finally:
         proc.kill()
 
@@ -691,7 +769,7 @@ def test_read_outputs_does_not_follow_planted_links(tmp_path):
     np.savez(friend / "answers_q.npz", c0_o0=np.eye(3))
     mine = tmp_path / "mine"
     mine.mkdir()
-    assert read_outputs(friend, "q", 1, 1).outputs[0][0].shape == (3, 3)   # regular files are read
+    assert read_outputs(friend, "q", 1, 1).outputs[0][0].shape == (3, 3)  # regular files are read
     (mine / "answers_q.json").symlink_to(friend / "answers_q.json")
     (mine / "answers_q.npz").symlink_to(friend / "answers_q.npz")
     run = read_outputs(mine, "q", 1, 1)
@@ -702,15 +780,16 @@ def test_default_policy_stops_at_a_cell_that_hangs_or_kills(tmp_path):
     """Without --keep-going only the cells before the offending one count (Restart & Run All)."""
     for name in ("infinite_loop", "os_exit"):
         shutil.copy(SUBMISSIONS / f"{name}.ipynb", tmp_path / f"{name}.ipynb")
-    res = grade_submissions([tmp_path], tmp_path / "g.csv", jobs=1, timeout=3, progress=False,
-                            log=lambda m: None)
+    res = grade_submissions([tmp_path], tmp_path / "g.csv", jobs=1, timeout=3, progress=False, log=lambda m: None)
     # infinite_loop: the loop is cell 3, before every answer; os_exit: cell 5, after skew only.
     assert res["infinite_loop"].status == "incomplete: cell 3 timed out"
-    assert {q.id: q.score for q in res["infinite_loop"].questions} == {"skew": 0, "rodrigues": 0,
-                                                                       "rotvec_from_matrix": 0}
+    assert {q.id: q.score for q in res["infinite_loop"].questions} == {
+        "skew": 0,
+        "rodrigues": 0,
+        "rotvec_from_matrix": 0,
+    }
     assert res["os_exit"].status == "incomplete: cell 5 killed the kernel"
-    assert {q.id: q.score for q in res["os_exit"].questions} == {"skew": 1, "rodrigues": 0,
-                                                                 "rotvec_from_matrix": 0}
+    assert {q.id: q.score for q in res["os_exit"].questions} == {"skew": 1, "rodrigues": 0, "rotvec_from_matrix": 0}
 
 
 def test_batch_names_what_could_not_be_graded(graded_batch):
@@ -731,8 +810,11 @@ def test_slot_users_are_distinct_unprivileged_ids():
 
     users = [slot_user("65534:65534", s) for s in range(4)]
     assert len(set(users)) == 4 and all(int(u.split(":")[0]) > 0 for u in users)
-    for slot, message in [(-1, "slot must be an integer >= 0"), (1.0, "slot must be an integer"),
-                          (3, "slot must leave an unprivileged id below 3:3")]:
+    for slot, message in [
+        (-1, "slot must be an integer >= 0"),
+        (1.0, "slot must be an integer"),
+        (3, "slot must leave an unprivileged id below 3:3"),
+    ]:
         with pytest.raises(ValueError, match=re.escape(message)):
             slot_user("3:3" if slot == 3 else "65534:65534", slot)
 
@@ -751,4 +833,4 @@ def test_out_of_sync_names_stale_and_orphan_notebooks(tmp_path):
     before = {p.name: p.read_bytes() for p in student.iterdir()}
     stale, orphans, n = out_of_sync(SOURCES, student)
     assert stale == ["03-projection.ipynb", "05-sensor-colour.ipynb"] and orphans == ["99-extra.ipynb"]
-    assert {p.name: p.read_bytes() for p in student.iterdir()} == before          # nothing written
+    assert {p.name: p.read_bytes() for p in student.iterdir()} == before  # nothing written

@@ -30,27 +30,32 @@ def pixel_at(img, xi):
 
 # --- look_at ---------------------------------------------------------------------------------
 
+
 def test_look_at_geometry():
     cam = look_at([1.0, 2.0, -10.0], [0.5, 0.0, 3.0], up=(0, -1.0, 0), pi=(100, 80), s=(500, 500))
     np.testing.assert_allclose(cam.R @ cam.R.T, np.eye(3), atol=1e-12)
     assert np.isclose(np.linalg.det(cam.R), 1.0)
     np.testing.assert_allclose(cam.project([[0.5, 0.0, 3.0]]), [[100, 80]], atol=1e-9)
     up_pt, right_pt = cam.project([[0.5, -1.0, 3.0], [1.5, 0.0, 3.0]])
-    assert up_pt[1] < 80                     # world "up" is up in the picture
-    assert right_pt[0] > 100                 # and +x is to the right, as for OpenCV boards
+    assert up_pt[1] < 80  # world "up" is up in the picture
+    assert right_pt[0] > 100  # and +x is to the right, as for OpenCV boards
 
 
-@pytest.mark.parametrize("args, match", [
-    (([0, 0, 0], [0, 0, 0]), "aim must differ from the camera centre"),
-    (([0, 0, 0], [0, 0, 1], (0, 0, 1)), "up must not be parallel"),
-    (([0, 0], [0, 0, 1]), r"t must have shape \(3,\)"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (([0, 0, 0], [0, 0, 0]), "aim must differ from the camera centre"),
+        (([0, 0, 0], [0, 0, 1], (0, 0, 1)), "up must not be parallel"),
+        (([0, 0], [0, 0, 1]), r"t must have shape \(3,\)"),
+    ],
+)
 def test_look_at_errors(args, match):
     with pytest.raises(ValueError, match=match):
         look_at(*args)
 
 
 # --- the picture agrees with Camera.project --------------------------------------------------
+
 
 @pytest.mark.parametrize("k", [(0.0, 0.0), (-0.25, 0.05), (0.15, 0.0)])
 def test_cell_centres_have_their_colour(k):
@@ -68,11 +73,11 @@ def test_dark_area_matches_projected_polygons():
     img = render_checkerboard(cam, (9, 6), 1.0, (320, 240), supersample=8, background=LIGHT)
     W, dark = cell_centres(9, 6)
     corners = W[dark][:, None, :] + 0.5 * np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
-    q = cam.project(corners)                                    # (n, 4, 2)
+    q = cam.project(corners)  # (n, 4, 2)
     x, y = q[..., 0], q[..., 1]
     area = 0.5 * np.abs((x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y).sum(1)).sum()
     sheet = cam.project(np.array([[-2.0, -2.0, 0], [10, -2, 0], [10, 7, 0], [-2, 7, 0]]))
-    assert sheet.min() > 0 and sheet[:, 0].max() < 319 and sheet[:, 1].max() < 239   # all in view
+    assert sheet.min() > 0 and sheet[:, 0].max() < 319 and sheet[:, 1].max() < 239  # all in view
     measured = (LIGHT - img) / (LIGHT - DARK)
     assert measured.sum() == pytest.approx(area, rel=5e-4)
 
@@ -83,8 +88,8 @@ def test_edge_pixel_is_area_weighted():
     cam = Camera(rotvec=[0, 0, 0], t=[0.0, 0.0, -10.0], pi=[50.3, 40.0], s=[100.0, 100.0])
     img = render_checkerboard(cam, (4, 4), 1.0, (120, 100), supersample=16)
     # The column edge x = 0 (between cells 0 and 1) lies at pixel column 50.3, y in the 2nd row of cells.
-    row = 40 + 5                                       # y = 0.05 (cell j = 1): cells (0,1) light, (1,1) dark
-    frac_left = 50.3 - 49.5                            # part of pixel 50 left of the edge (light)
+    row = 40 + 5  # y = 0.05 (cell j = 1): cells (0,1) light, (1,1) dark
+    frac_left = 50.3 - 49.5  # part of pixel 50 left of the edge (light)
     expected = frac_left * LIGHT + (1 - frac_left) * DARK
     assert img[row, 50] == pytest.approx(expected, abs=0.8 / 16 + 1e-9)
     assert img[row, 49] == pytest.approx(LIGHT) and img[row, 51] == pytest.approx(DARK)
@@ -130,13 +135,15 @@ def test_outside_the_image_circle_is_black():
     cols, rows = np.meshgrid(np.arange(320.0), np.arange(240.0))
     rho = np.hypot((cols - 160) / 120, (rows - 120) / 120)
     assert np.all(valid[rho < 0.99 * rho_max]) and not np.any(valid[rho > rho_max])
-    np.testing.assert_allclose(distort(x[valid], k), np.stack([(cols - 160) / 120, (rows - 120) / 120],
-                                                              -1)[valid], atol=1e-12)
+    np.testing.assert_allclose(
+        distort(x[valid], k), np.stack([(cols - 160) / 120, (rows - 120) / 120], -1)[valid], atol=1e-12
+    )
     img = render_checkerboard(cam, (9, 6), 1.0, (320, 240))
     assert np.all(img[~valid] == 0.0)
 
 
 # --- defocus, noise, determinism ----------------------------------------------------------------
+
 
 def test_defocus_is_optics_defocus():
     cam = board_camera()
@@ -160,7 +167,7 @@ def test_noise_is_deterministic_per_seed():
     assert calls[0] is np.random.Generator
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
-    assert a.min() >= 0.0 and a.max() <= 1.0                  # clipped like a saturating sensor
+    assert a.min() >= 0.0 and a.max() <= 1.0  # clipped like a saturating sensor
     clean = render_checkerboard(cam, (9, 6), 1.0, (160, 120))
     assert np.std(a - clean) == pytest.approx(0.05, rel=0.1)
 
@@ -170,18 +177,23 @@ def test_shape_and_dtype():
     assert img.shape == (100, 200) and img.dtype == np.float64
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(image_size=(320.5, 240)), r"image_size must be a pair \(width, height\) of positive integers"),
-    (dict(image_size=(320, 0)), "image_size must be a pair"),
-    (dict(supersample=0), r"supersample must be an integer in \[1, 16\], got 0"),
-    (dict(dark=1.5), r"dark must be in \[0, 1\], got 1.5"),
-    (dict(background=np.nan), "background must be finite"),
-    (dict(noise=3), "noise must be a callable"),
-    (dict(noise=lambda im, rng: im[:10]), r"noise must return an image of shape \(240, 320\)"),
-    (dict(noise=lambda im, rng: np.where(im > 0.5, np.nan, im)),
-     r"noise\(image, rng\) must be finite, got \d+ NaN"),
-    (dict(defocus=-1.0), "defocus must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(image_size=(320.5, 240)), r"image_size must be a pair \(width, height\) of positive integers"),
+        (dict(image_size=(320, 0)), "image_size must be a pair"),
+        (dict(supersample=0), r"supersample must be an integer in \[1, 16\], got 0"),
+        (dict(dark=1.5), r"dark must be in \[0, 1\], got 1.5"),
+        (dict(background=np.nan), "background must be finite"),
+        (dict(noise=3), "noise must be a callable"),
+        (dict(noise=lambda im, rng: im[:10]), r"noise must return an image of shape \(240, 320\)"),
+        (
+            dict(noise=lambda im, rng: np.where(im > 0.5, np.nan, im)),
+            r"noise\(image, rng\) must be finite, got \d+ NaN",
+        ),
+        (dict(defocus=-1.0), "defocus must be >= 0"),
+    ],
+)
 def test_render_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         render_target(board_camera(), Target.checkerboard((9, 6)), **{"image_size": (320, 240), **kwargs})

@@ -43,8 +43,15 @@ def opencv_calibrate(cal, flags, W=None):
     import cv2
 
     W = (cal.W if W is None else W).astype(np.float32)
-    return cv2.calibrateCameraExtended([W[i] for i in cal.index], [x.astype(np.float32).reshape(-1, 1, 2)
-                                       for x in cal.xi], cal.image_size, None, None, flags=flags, criteria=CRIT)
+    return cv2.calibrateCameraExtended(
+        [W[i] for i in cal.index],
+        [x.astype(np.float32).reshape(-1, 1, 2) for x in cal.xi],
+        cal.image_size,
+        None,
+        None,
+        flags=flags,
+        criteria=CRIT,
+    )
 
 
 def opencv_pipeline_rms(images, inner, size, flags, W):
@@ -55,14 +62,15 @@ def opencv_pipeline_rms(images, inner, size, flags, W):
     for img in images:
         ok, c = cv2.findChessboardCorners(img, inner)
         if ok:
-            pts.append(cv2.cornerSubPix(img, c, (5, 5), (-1, -1),
-                                        (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)))
-    rms, *_ = cv2.calibrateCamera([W.astype(np.float32)] * len(pts), pts, size, None, None, flags=flags,
-                                  criteria=CRIT)
+            pts.append(
+                cv2.cornerSubPix(img, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
+            )
+    rms, *_ = cv2.calibrateCamera([W.astype(np.float32)] * len(pts), pts, size, None, None, flags=flags, criteria=CRIT)
     return rms, len(pts)
 
 
 # --------------------------------------------------------------------------- the shipped sample set
+
 
 def test_sample_set_is_small_licensed_and_package_data():
     d = lab.sample_photos_dir()
@@ -83,7 +91,7 @@ def test_sample_set_is_small_licensed_and_package_data():
 @pytest.mark.cv2
 def test_sample_set_calibrates_like_opencv_on_the_same_corners(cal):
     assert len(cal.names) == 9 and cal.failed == ()
-    assert 0.05 < cal.result.rms < 1.0            # a real camera: 0.1-1 px, not the synthetic hundredths
+    assert 0.05 < cal.result.rms < 1.0  # a real camera: 0.1-1 px, not the synthetic hundredths
     rms, K, dist, *_ = opencv_calibrate(cal, RADIAL_FLAGS)
     assert cal.result.rms <= rms + 1e-6
     assert abs(cal.result.rms - rms) < 1e-5
@@ -98,7 +106,7 @@ def test_sample_set_opencv5_model_like_opencv_default_flags(cal):
     assert five.model == "opencv5" and five.camera.k.shape == (5,)
     rms, K, dist, *_ = opencv_calibrate(cal, 0)
     assert five.result.rms <= rms + 1e-6 and abs(five.result.rms - rms) < 1e-5
-    assert five.result.rms <= cal.result.rms                  # three more parameters
+    assert five.result.rms <= cal.result.rms  # three more parameters
     ours = np.r_[five.result.pi, five.result.s, five.result.k]
     theirs = np.r_[K[0, 2], K[1, 2], K[0, 0], K[1, 1], dist.ravel()[:5]]
     assert np.abs((ours - theirs) / five.result.std).max() < 0.01
@@ -112,6 +120,7 @@ def test_sample_set_rms_no_higher_than_opencvs_own_pipeline(photos, cal):
 
 
 # --------------------------------------------------------------------------- reading photographs
+
 
 def _encode(arr, fmt, **kw):
     buf = io.BytesIO()
@@ -130,21 +139,21 @@ def test_read_photos_any_suffix_case_and_ignores_the_rest(tmp_path):
     photos = calibio.read_photos(tmp_path)
     assert [p.name for p in photos] == ["a.JPG", "b.Png", "c.tiff", "d.TIF", "e.jpeg"]
     assert all(p.size == (40, 30) for p in photos)
-    np.testing.assert_array_equal(photos[1].image, a)             # PNG and TIFF are lossless
+    np.testing.assert_array_equal(photos[1].image, a)  # PNG and TIFF are lossless
     np.testing.assert_array_equal(photos[2].image, a)
     assert photos[4].rgb.shape == (30, 40, 3) and photos[1].rgb is None
 
 
 def test_read_image_applies_exif_orientation():
     a = np.zeros((30, 40), np.uint8)
-    a[:5, :10] = 255                                  # a bright patch at the top-left
+    a[:5, :10] = 255  # a bright patch at the top-left
     exif = Image.Exif()
-    exif[0x0112] = 6                                  # "rotate 90 clockwise to display"
+    exif[0x0112] = 6  # "rotate 90 clockwise to display"
     buf = io.BytesIO()
     Image.fromarray(a).save(buf, format="JPEG", exif=exif, quality=95)
     p = calibio.read_image(buf.getvalue(), name="phone.jpg")
-    assert p.size == (30, 40)                         # stored landscape, shown portrait
-    expected = np.rot90(a, k=-1)                      # 90 degrees clockwise
+    assert p.size == (30, 40)  # stored landscape, shown portrait
+    expected = np.rot90(a, k=-1)  # 90 degrees clockwise
     assert np.abs(p.image.astype(int) - expected).mean() < 3
 
 
@@ -172,8 +181,13 @@ def test_read_errors_name_the_problem(tmp_path):
 
 
 def _upload_entry(name, data):
-    return {"name": name, "type": "image/jpeg", "size": len(data), "content": memoryview(data),
-            "last_modified": datetime(2024, 5, 1, tzinfo=UTC)}
+    return {
+        "name": name,
+        "type": "image/jpeg",
+        "size": len(data),
+        "content": memoryview(data),
+        "last_modified": datetime(2024, 5, 1, tzinfo=UTC),
+    }
 
 
 def test_uploader_widget_driven_without_a_browser(photos):
@@ -209,6 +223,7 @@ def test_too_few_boards_is_a_clear_error(photos):
 
 # --------------------------------------------------------------------------- diagnostics
 
+
 def test_outlier_view_flagged_with_reason_and_recalibration_without_it(cal):
     # Spoil one view as a wrongly ordered or blurred board would: 1.5 px noise on every corner.
     rng = np.random.default_rng(0)
@@ -223,8 +238,9 @@ def test_outlier_view_flagged_with_reason_and_recalibration_without_it(cal):
     assert again.result.rms < 0.5 * spoiled.result.rms
     # Without the spoiled view the intrinsics come back to those of the clean set (less one view).
     clean = lab.recalibrate(cal, exclude=[cal.names[4]])
-    np.testing.assert_allclose(np.r_[again.result.s, again.result.pi], np.r_[clean.result.s, clean.result.pi],
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        np.r_[again.result.s, again.result.pi], np.r_[clean.result.s, clean.result.pi], rtol=1e-9
+    )
     assert lab.outlier_views(cal) == []
     with pytest.raises(ValueError, match="not views of this calibration"):
         lab.recalibrate(cal, exclude=["nope.jpg"])
@@ -257,7 +273,7 @@ def test_coverage_map_matches_a_histogram_and_advice_names_the_thin_regions(cal)
     advice = lab.coverage_advice(cal)
     thin_top_left = third[0, 0] < 0.25 * third.max()
     assert any(a.startswith("the top-left corner of the frame") for a in advice) == thin_top_left
-    assert thin_top_left          # OpenCV's samples hardly ever reach the top-left corner
+    assert thin_top_left  # OpenCV's samples hardly ever reach the top-left corner
     with pytest.raises(ValueError, match="cells must be two positive integers"):
         lab.coverage_map(cal, (0, 3))
 
@@ -278,8 +294,7 @@ def planar_views(n_views, rng, cam_k=(-0.25, 0.08), W=None):
         rv = np.array([np.pi, 0.0, 0.0]) + rng.normal(0, 0.35, 3)
         R = rotvec_to_matrix(rv)
         T = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1, 1), rng.uniform(9, 13)])
-        cam = Camera(rotvec=matrix_to_rotvec(R), t=centre - R.T @ T, pi=(322.0, 238.0), s=(530.0, 531.0),
-                     k=cam_k)
+        cam = Camera(rotvec=matrix_to_rotvec(R), t=centre - R.T @ T, pi=(322.0, 238.0), s=(530.0, 531.0), k=cam_k)
         xi = cam.project(W)
         if cam.in_front(W).all() and xi.min() > 5 and xi[:, 0].max() < 635 and xi[:, 1].max() < 475:
             cams.append(cam)
@@ -310,10 +325,10 @@ def test_projection_uncertainty_matches_monte_carlo():
     rng = np.random.default_rng(2)
     W, cams = planar_views(6, rng)
     size = (640, 480)
-    probe = np.array([[20.0, 20.0], [340.0, 260.0], [620.0, 60.0], [500.0, 420.0]])   # on the step-40 grid
+    probe = np.array([[20.0, 20.0], [340.0, 260.0], [620.0, 60.0], [500.0, 420.0]])  # on the step-40 grid
     x = cams[0].to_canonical(probe)
     ray = np.c_[x, np.ones(len(x))]
-    in_boards = [ray @ c.R for c in cams]           # the probes' directions in each board's frame
+    in_boards = [ray @ c.R for c in cams]  # the probes' directions in each board's frame
     fixed_cam, fixed_boards, pred = [], [], {"intrinsics": [], "boards": []}
     for trial in range(40):
         xis = [c.project(W) + rng.normal(0, 0.3, (len(W), 2)) for c in cams]
@@ -360,6 +375,7 @@ def test_projection_uncertainty_grid_and_errors(cal):
 
 # --------------------------------------------------------------------------- undistortion
 
+
 @pytest.mark.parametrize("model", ["radial", "opencv5"])
 @pytest.mark.cv2
 def test_undistortion_map_matches_opencv_init_undistort_rectify_map(cal, model):
@@ -370,7 +386,7 @@ def test_undistortion_map_matches_opencv_init_undistort_rectify_map(cal, model):
     m1, m2 = cv2.initUndistortRectifyMap(K, dist, None, K, cal.image_size, cv2.CV_32FC1)
     mu, mv = lab.undistortion_map(cam, cal.image_size)
     assert np.all(np.isfinite(mu))
-    np.testing.assert_allclose(mu, m1, atol=2e-3)      # OpenCV computes in float32
+    np.testing.assert_allclose(mu, m1, atol=2e-3)  # OpenCV computes in float32
     np.testing.assert_allclose(mv, m2, atol=2e-3)
 
 
@@ -411,6 +427,7 @@ def test_undistortion_straightens_the_board_rows(cal):
         a, b = pts[0], pts[-1]
         n = np.array([b[1] - a[1], a[0] - b[0]]) / np.linalg.norm(b - a)
         return np.abs((pts - a) @ n).max()
+
     assert max(bend(r) for r in straight) < 0.25 * max(bend(r) for r in rows)
 
 
@@ -437,6 +454,7 @@ def test_undistort_image_marks_directions_past_the_fold():
 
 # --------------------------------------------------------------------------- saving
 
+
 def test_json_round_trip(tmp_path, cal):
     path = calibio.save_json(tmp_path / "cam.json", cal)
     back = calibio.load_json(path)
@@ -445,8 +463,10 @@ def test_json_round_trip(tmp_path, cal):
     np.testing.assert_array_equal(back.dist, rec.dist)
     np.testing.assert_array_equal(back.per_view_rms, cal.result.per_view_rms)
     assert back.view_names == cal.names and back.model == "radial" and back.rms == cal.result.rms
-    assert back.camera().project([[0.1, 0.2, 3.0]]).tolist() == \
-        dataclasses.replace(cal.camera, rotvec=[0, 0, 0], t=[0, 0, 0]).project([[0.1, 0.2, 3.0]]).tolist()
+    assert (
+        back.camera().project([[0.1, 0.2, 3.0]]).tolist()
+        == dataclasses.replace(cal.camera, rotvec=[0, 0, 0], t=[0, 0, 0]).project([[0.1, 0.2, 3.0]]).tolist()
+    )
     assert json.loads(path.read_text())["format"] == "camcourse calibration 1"
     (tmp_path / "bad.json").write_text('{"model": "radial"}')
     with pytest.raises(ValueError, match="is not a camcourse calibration JSON"):
@@ -467,8 +487,7 @@ def test_opencv_yaml_read_by_cv2_file_storage(tmp_path, cal, model):
     np.testing.assert_array_equal(fs.getNode("distortion_coefficients").mat().ravel(), dist)
     assert int(fs.getNode("image_width").real()) == 640 and int(fs.getNode("image_height").real()) == 480
     assert fs.getNode("avg_reprojection_error").real() == c.result.rms
-    np.testing.assert_array_equal(fs.getNode("per_view_reprojection_errors").mat().ravel(),
-                                  c.result.per_view_rms)
+    np.testing.assert_array_equal(fs.getNode("per_view_reprojection_errors").mat().ravel(), c.result.per_view_rms)
     names = fs.getNode("view_names")
     assert [names.at(i).string() for i in range(names.size())] == list(c.names)
     assert fs.getNode("distortion_model").string() == model
@@ -529,6 +548,7 @@ def test_plots_draw_what_they_say(photos, cal):
 
 # --------------------------------------------------------------------------- real sets in ../shared/data
 
+
 def _grey(path):
     import cv2
 
@@ -569,9 +589,15 @@ def test_bouguet_example_against_published_result_and_opencv(data_dir):
     cal = lab.calibrate_photos(photos, (12, 13), square=30.0)
     assert len(cal.names) >= 10
     res = calibrate_views([cal.W[i] for i in cal.index], list(cal.xi), model="opencv5", fix_k3=True)
-    rms, K, dist, *_ = cv2.calibrateCamera([cal.W[i].astype(np.float32) for i in cal.index],
-                                           [x.astype(np.float32).reshape(-1, 1, 2) for x in cal.xi],
-                                           (640, 480), None, None, flags=cv2.CALIB_FIX_K3, criteria=CRIT)
+    rms, K, dist, *_ = cv2.calibrateCamera(
+        [cal.W[i].astype(np.float32) for i in cal.index],
+        [x.astype(np.float32).reshape(-1, 1, 2) for x in cal.xi],
+        (640, 480),
+        None,
+        None,
+        flags=cv2.CALIB_FIX_K3,
+        criteria=CRIT,
+    )
     assert res.rms <= rms + 1e-6 and abs(res.rms - rms) < 1e-5
     # Our corners are found automatically in a subset of the 20 views, so the comparison with the
     # published values allows a few of Bouguet's standard deviations (fc about 0.1 px).
@@ -607,8 +633,11 @@ def test_partial_boards_from_the_detector_are_calibrated_with_their_indices(phot
 
     def fake(image, inner_corners, partial=False):
         xi = full[by_image[id(image)]]
-        keep = np.flatnonzero(xi[:, 0] >= 200) if by_image[id(image)] in ("left03.jpg", "left07.jpg") \
+        keep = (
+            np.flatnonzero(xi[:, 0] >= 200)
+            if by_image[id(image)] in ("left03.jpg", "left07.jpg")
             else np.arange(len(xi))
+        )
         return (xi[keep], keep) if partial else xi
 
     monkeypatch.setattr(features, "find_checkerboard_corners", fake)
@@ -618,9 +647,15 @@ def test_partial_boards_from_the_detector_are_calibrated_with_their_indices(phot
     assert sizes["left01.jpg"] == 54 and 0 < sizes["left03.jpg"] < 54 and 0 < sizes["left07.jpg"] < 54
     for x, i, name in zip(part.xi, part.index, part.names):
         np.testing.assert_array_equal(x, full[name][i])
-    rms, *_ = cv2.calibrateCamera([cal.W[i].astype(np.float32) for i in part.index],
-                                  [x.astype(np.float32).reshape(-1, 1, 2) for x in part.xi], (640, 480),
-                                  None, None, flags=RADIAL_FLAGS, criteria=CRIT)
+    rms, *_ = cv2.calibrateCamera(
+        [cal.W[i].astype(np.float32) for i in part.index],
+        [x.astype(np.float32).reshape(-1, 1, 2) for x in part.xi],
+        (640, 480),
+        None,
+        None,
+        flags=RADIAL_FLAGS,
+        criteria=CRIT,
+    )
     assert abs(part.result.rms - rms) < 1e-5
 
 

@@ -14,8 +14,7 @@ from camcourse import calibration, imaging, targets
 @pytest.fixture(scope="module")
 def scene():
     W = targets.two_plane_target((9, 6), square=1.0)
-    truth = imaging.look_at([13.0, -3.5, -13.0], [4.0, 2.5, -4.0], pi=(320.0, 240.0),
-                            s=(620.0, 610.0), k=(-0.25, 0.08))
+    truth = imaging.look_at([13.0, -3.5, -13.0], [4.0, 2.5, -4.0], pi=(320.0, 240.0), s=(620.0, 610.0), k=(-0.25, 0.08))
     xi = truth.project(W) + np.random.default_rng(1).normal(0.0, 0.5, (len(W), 2))
     return W, xi
 
@@ -32,7 +31,7 @@ def test_upside_down_start_stalls_and_says_so(scene):
     start = imaging.look_at([14.0, -3.0, -3.0], [4.0, 2.5, -4.0], up=(0.0, 1.0, 0.0), pi=lin.pi, s=lin.s)
     bad = calibration.calibrate(W, xi, initial=start, max_iterations=300, strict=False)
     assert bad.rms > 100 and bad.camera.s.min() < 1e-3 * bad.camera.s.max()
-    assert _largest_cosine(bad.camera, W, xi) > 0.01          # not a stationary point
+    assert _largest_cosine(bad.camera, W, xi) > 0.01  # not a stationary point
     assert not bad.converged and bad.message.startswith("stalled")
     with pytest.raises(calibration.ConvergenceError, match="stalled"):
         calibration.calibrate(W, xi, initial=start, max_iterations=300)

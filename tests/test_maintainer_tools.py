@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # Switched on by the coordinator once `make format` has been applied to the whole repository
 # (after everyone has landed): set RUFF_ENFORCED = True. Until then the repository is not
 # ruff-clean (about 80 findings, all but 6 fixed by `make format`), and the test says so.
-RUFF_ENFORCED = False
+RUFF_ENFORCED = True
 
 
 def _load(name):
@@ -41,25 +41,40 @@ size_tool = _load("notebook_size")
 
 def _executed_notebook(seed):
     """A notebook as a kernel run leaves it: timing metadata and fresh random widget ids."""
-    rnd = uuid.UUID(int=seed)                   # fixed per seed, different between seeds
+    rnd = uuid.UUID(int=seed)  # fixed per seed, different between seeds
     ids = [uuid.uuid5(rnd, str(i)).hex for i in range(3)]
     nb = nbformat.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    nb.metadata["widgets"] = {notebooks_tool.WIDGET_STATE: {
-        "version_major": 2, "version_minor": 0,
-        "state": {
-            ids[0]: {"model_name": "LayoutModel", "state": {}},
-            ids[1]: {"model_name": "FloatSliderModel", "state": {"layout": f"IPY_MODEL_{ids[0]}", "value": 0.5}},
-            ids[2]: {"model_name": "VBoxModel", "state": {"children": [f"IPY_MODEL_{ids[1]}"]}},
-        }}}
+    nb.metadata["widgets"] = {
+        notebooks_tool.WIDGET_STATE: {
+            "version_major": 2,
+            "version_minor": 0,
+            "state": {
+                ids[0]: {"model_name": "LayoutModel", "state": {}},
+                ids[1]: {"model_name": "FloatSliderModel", "state": {"layout": f"IPY_MODEL_{ids[0]}", "value": 0.5}},
+                ids[2]: {"model_name": "VBoxModel", "state": {"children": [f"IPY_MODEL_{ids[1]}"]}},
+            },
+        }
+    }
     md = nbformat.v4.new_markdown_cell("# Title")
     md["id"] = "title-cell"
     code = nbformat.v4.new_code_cell("explorer", execution_count=1)
     code["id"] = "code-cell"
     code.metadata["execution"] = {"iopub.execute_input": f"2026-12-18T13:{seed % 60:02d}:47.960007Z"}
-    code.outputs = [nbformat.v4.new_output("execute_result", execution_count=1, data={
-        "application/vnd.jupyter.widget-view+json": {"model_id": ids[2], "version_major": 2, "version_minor": 0},
-        "text/plain": "VBox(...)"})]
+    code.outputs = [
+        nbformat.v4.new_output(
+            "execute_result",
+            execution_count=1,
+            data={
+                "application/vnd.jupyter.widget-view+json": {
+                    "model_id": ids[2],
+                    "version_major": 2,
+                    "version_minor": 0,
+                },
+                "text/plain": "VBox(...)",
+            },
+        )
+    ]
     nb.cells = [md, code]
     return nb, ids
 
@@ -116,16 +131,21 @@ def test_canonical_form_joins_prints_split_by_timing():
     one, _ = _executed_notebook(6)
     split, _ = _executed_notebook(6)
     one.cells[1].outputs = [nbformat.v4.new_output("stream", name="stdout", text="ISO 100\nISO 400\n")]
-    split.cells[1].outputs = [nbformat.v4.new_output("stream", name="stdout", text="ISO 100\n"),
-                              nbformat.v4.new_output("stream", name="stdout", text="ISO 400\n"),
-                              nbformat.v4.new_output("stream", name="stderr", text="warning\n"),
-                              nbformat.v4.new_output("stream", name="stdout", text="done\n")]
+    split.cells[1].outputs = [
+        nbformat.v4.new_output("stream", name="stdout", text="ISO 100\n"),
+        nbformat.v4.new_output("stream", name="stdout", text="ISO 400\n"),
+        nbformat.v4.new_output("stream", name="stderr", text="warning\n"),
+        nbformat.v4.new_output("stream", name="stdout", text="done\n"),
+    ]
     a = notebooks_tool.canonical(one, "10-s").cells[1].outputs
     b = notebooks_tool.canonical(split, "10-s").cells[1].outputs
     assert b[0] == a[0]
     # A different stream in between is kept apart, in order.
-    assert [(o["name"], o["text"]) for o in b] == [("stdout", "ISO 100\nISO 400\n"), ("stderr", "warning\n"),
-                                                   ("stdout", "done\n")]
+    assert [(o["name"], o["text"]) for o in b] == [
+        ("stdout", "ISO 100\nISO 400\n"),
+        ("stderr", "warning\n"),
+        ("stdout", "done\n"),
+    ]
 
 
 def test_notebook_size_budget(tmp_path):
@@ -151,7 +171,7 @@ def test_pre_commit_hooks_use_tools_that_exist():
     hooks = {h["id"]: h for repo in config["repos"] for h in repo["hooks"]}
     assert {"ruff", "ruff-format", "nbqa-ruff", "notebook-size", "numpydoc", "release-in-sync"} <= set(hooks)
     for hook in hooks.values():
-        assert hook["language"] == "system", hook["id"]      # offline, the venv's pinned tools
+        assert hook["language"] == "system", hook["id"]  # offline, the venv's pinned tools
         program = hook["entry"].split()[0]
         assert program.startswith(".venv/bin/"), hook["id"]
         # The same tool in the running interpreter's environment (the venv under test).
@@ -160,12 +180,16 @@ def test_pre_commit_hooks_use_tools_that_exist():
     assert hooks["numpydoc"]["entry"].split()[3] == "tests/test_api.py"
 
 
-@pytest.mark.skipif(not RUFF_ENFORCED, reason="ruff is enforced after the final `make format` "
-                    "(tests/test_maintainer_tools.py: RUFF_ENFORCED = True)")
+@pytest.mark.skipif(
+    not RUFF_ENFORCED,
+    reason="ruff is enforced after the final `make format` (tests/test_maintainer_tools.py: RUFF_ENFORCED = True)",
+)
 def test_ruff_check_passes():
-    proc = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "."], cwd=ROOT,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "ruff", "check", "--no-cache", "."], cwd=ROOT, capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stdout[-3000:]
-    proc = subprocess.run([sys.executable, "-m", "ruff", "format", "--check", "--no-cache", "."], cwd=ROOT,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "ruff", "format", "--check", "--no-cache", "."], cwd=ROOT, capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stdout[-3000:]

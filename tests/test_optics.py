@@ -34,6 +34,7 @@ FAST = settings(max_examples=60, deadline=None)
 
 # ---------------------------------------------------------------- f-number, exposure
 
+
 def test_f_number_and_aperture_closed_form():
     assert f_number(50.0, 12.5) == 4.0
     assert aperture_diameter(58.0, 2.0) == 29.0
@@ -77,10 +78,11 @@ def test_exposure_ratio_stops_and_inverse():
 
 # ---------------------------------------------------------------- thin lens
 
+
 def test_image_distance_closed_forms():
-    assert image_distance(50.0, np.inf) == 50.0           # infinity focuses at f
-    assert image_distance(50.0, 100.0) == pytest.approx(100.0, rel=1e-15)   # 2f - 2f
-    assert image_distance(50.0, 150.0) == pytest.approx(75.0, rel=1e-15)    # 50*150/100
+    assert image_distance(50.0, np.inf) == 50.0  # infinity focuses at f
+    assert image_distance(50.0, 100.0) == pytest.approx(100.0, rel=1e-15)  # 2f - 2f
+    assert image_distance(50.0, 150.0) == pytest.approx(75.0, rel=1e-15)  # 50*150/100
     assert image_distance(10.0, 1e12) == pytest.approx(10.0, rel=1e-10)
 
 
@@ -101,8 +103,11 @@ def test_image_distance_farther_object_shorter_focal_distance():
 
 @pytest.mark.parametrize("zo", [50.0, 49.0, 1.0])
 def test_image_distance_at_or_inside_focal_length_raises(zo):
-    with pytest.raises(ValueError, match=r"object_distance must be greater than focal_length.*"
-                                         r"no real image.*object_distance=.*focal_length=50"):
+    with pytest.raises(
+        ValueError,
+        match=r"object_distance must be greater than focal_length.*"
+        r"no real image.*object_distance=.*focal_length=50",
+    ):
         image_distance(50.0, zo)
 
 
@@ -112,6 +117,7 @@ def test_image_distance_array_reports_offending_entry():
 
 
 # ---------------------------------------------------------------- circle of confusion
+
 
 def _coc_similar_triangles(f, n, s, d):
     """Hand geometry: cone of base a at the lens converging to v_d, cut at v."""
@@ -134,21 +140,23 @@ def _coc_ray_trace(f, n, s, d):
     return 2.0 * abs(h + v * (slope_in - h / f))
 
 
-@pytest.mark.parametrize("f, n, s, d", [
-    (50.0, 2.0, 1000.0, 500.0),
-    (50.0, 2.0, 1000.0, 2000.0),
-    (18.0, 4.2, 800.0, 3000.0),
-    (135.0, 29.0, 5000.0, 300.0),
-    (50.0, 1.4, 400.0, 51.0),
-])
+@pytest.mark.parametrize(
+    "f, n, s, d",
+    [
+        (50.0, 2.0, 1000.0, 500.0),
+        (50.0, 2.0, 1000.0, 2000.0),
+        (18.0, 4.2, 800.0, 3000.0),
+        (135.0, 29.0, 5000.0, 300.0),
+        (50.0, 1.4, 400.0, 51.0),
+    ],
+)
 def test_circle_of_confusion_matches_similar_triangles(f, n, s, d):
     c = circle_of_confusion(f, n, s, d)
     assert c == pytest.approx(_coc_similar_triangles(f, n, s, d), rel=1e-12)
 
 
 @FAST
-@given(f=st.floats(5.0, 200.0), n=st.floats(1.0, 32.0),
-       s_ratio=st.floats(1.01, 1e4), d_ratio=st.floats(0.01, 1e4))
+@given(f=st.floats(5.0, 200.0), n=st.floats(1.0, 32.0), s_ratio=st.floats(1.01, 1e4), d_ratio=st.floats(0.01, 1e4))
 def test_circle_of_confusion_matches_ray_trace(f, n, s_ratio, d_ratio):
     # Includes points inside the focal length (d_ratio < 1), where rays diverge.
     s, d = f * s_ratio, f * d_ratio
@@ -189,11 +197,11 @@ def test_circle_of_confusion_vectorized_broadcast():
     assert c.shape == (2, 4)
     for i in range(2):
         for j in range(4):
-            assert c[i, j] == pytest.approx(_coc_similar_triangles(50.0, n[i, 0], 1000.0, d[j]),
-                                            rel=1e-12, abs=0)
+            assert c[i, j] == pytest.approx(_coc_similar_triangles(50.0, n[i, 0], 1000.0, d[j]), rel=1e-12, abs=0)
 
 
 # ---------------------------------------------------------------- hyperfocal, depth of field
+
 
 def test_hyperfocal_closed_form_and_definition():
     f, n, c = 50.0, 4.0, 0.025
@@ -212,11 +220,10 @@ def test_depth_of_field_hand_example():
 
 
 @FAST
-@given(f=st.floats(5.0, 200.0), n=st.floats(1.0, 32.0), c=st.floats(0.002, 0.1),
-       s_frac=st.floats(0.001, 0.999))
+@given(f=st.floats(5.0, 200.0), n=st.floats(1.0, 32.0), c=st.floats(0.002, 0.1), s_frac=st.floats(0.001, 0.999))
 def test_near_far_are_where_blur_equals_coc(f, n, c, s_frac):
     H = f * f / (n * c) + f
-    s = f + s_frac * (H - f)          # every focus distance between f and H
+    s = f + s_frac * (H - f)  # every focus distance between f and H
     near, far = depth_of_field(f, n, s, c)
     assert 0 < near < s < far < np.inf
     assert circle_of_confusion(f, n, s, near) == pytest.approx(c, rel=1e-9)
@@ -237,7 +244,7 @@ def test_far_is_infinite_at_and_past_hyperfocal():
     H = hyperfocal_distance(f, n, c)
     near_h, far_h = depth_of_field(f, n, H, c)
     assert far_h == np.inf
-    assert near_h == pytest.approx(H / 2, rel=1e-13)     # s (H-f) / (2H - 2f) at s = H
+    assert near_h == pytest.approx(H / 2, rel=1e-13)  # s (H-f) / (2H - 2f) at s = H
     near, far = depth_of_field(f, n, np.array([H * (1 - 1e-9), H * 1.5, H * 10]), c)
     assert np.isfinite(far[0]) and far[0] > 1e6 * H
     assert np.all(far[1:] == np.inf)
@@ -254,8 +261,13 @@ def test_focused_at_infinity():
 
 
 @FAST
-@given(f=st.floats(10.0, 200.0), c=st.floats(0.005, 0.05), s_mult=st.floats(1.5, 200.0),
-       n1=st.floats(1.0, 30.0), factor=st.floats(1.01, 3.0))
+@given(
+    f=st.floats(10.0, 200.0),
+    c=st.floats(0.005, 0.05),
+    s_mult=st.floats(1.5, 200.0),
+    n1=st.floats(1.0, 30.0),
+    factor=st.floats(1.01, 3.0),
+)
 def test_depth_of_field_grows_with_f_number(f, c, s_mult, n1, factor):
     # §1.1: stopping down (larger n) deepens the zone of sharpness.
     s = f * s_mult
@@ -266,7 +278,7 @@ def test_depth_of_field_grows_with_f_number(f, c, s_mult, n1, factor):
     assert far2 >= far1
     if np.isfinite(far2):
         assert far2 - near2 > far1 - near1
-    else:     # past the hyperfocal distance of n2 the zone is unbounded
+    else:  # past the hyperfocal distance of n2 the zone is unbounded
         assert s >= hyperfocal_distance(f, n2, c)
 
 
@@ -283,11 +295,11 @@ def test_depth_of_field_vectorized():
 
 # ---------------------------------------------------------------- field of view
 
+
 def test_field_of_view_closed_forms():
-    assert field_of_view(2.0, 1.0) == pytest.approx(math.pi / 2, rel=1e-15)   # 90 degrees
+    assert field_of_view(2.0, 1.0) == pytest.approx(math.pi / 2, rel=1e-15)  # 90 degrees
     assert field_of_view(2 * math.sqrt(3), 1.0) == pytest.approx(2 * math.pi / 3, rel=1e-15)
-    np.testing.assert_allclose(field_of_view(np.array([36.0, 24.0]), 50.0),
-                               2 * np.arctan([0.36, 0.24]), rtol=1e-15)
+    np.testing.assert_allclose(field_of_view(np.array([36.0, 24.0]), 50.0), 2 * np.arctan([0.36, 0.24]), rtol=1e-15)
 
 
 def test_field_of_view_small_sensor_narrows_view():
@@ -304,11 +316,14 @@ def test_field_of_view_small_sensor_narrows_view():
 
 # ---------------------------------------------------------------- pillbox kernel
 
+
 def _disc_square_area(r, x0, x1, y0, y1):
     """Area of {x^2 + y^2 <= r^2} within a rectangle, by quadrature of chord lengths."""
+
     def chord(x):
         h = math.sqrt(max(r * r - x * x, 0.0))
         return max(0.0, min(y1, h) - max(y0, -h))
+
     lo, hi = max(x0, -r), min(x1, r)
     if hi <= lo:
         return 0.0
@@ -323,8 +338,12 @@ def test_pillbox_matches_exact_area_coverage(diameter):
     k = pillbox_kernel(diameter)
     half = k.shape[0] // 2
     r = diameter / 2
-    exact = np.array([[_disc_square_area(r, j - 0.5, j + 0.5, i - 0.5, i + 0.5)
-                       for j in range(-half, half + 1)] for i in range(-half, half + 1)])
+    exact = np.array(
+        [
+            [_disc_square_area(r, j - 0.5, j + 0.5, i - 0.5, i + 0.5) for j in range(-half, half + 1)]
+            for i in range(-half, half + 1)
+        ]
+    )
     # Total area is pi r^2: confirms the quadrature reference itself.
     assert exact.sum() == pytest.approx(math.pi * r * r, rel=1e-11)
     np.testing.assert_allclose(k, exact / exact.sum(), rtol=0, atol=1e-10 * k.max())
@@ -360,7 +379,7 @@ def test_pillbox_interior_value_and_second_moment():
     assert k[k.shape[0] // 2, k.shape[0] // 2] == pytest.approx(1 / (math.pi * r * r), rel=1e-12)
     # Variance along x of a uniform disc is r^2 / 4 (plus 1/12 for the pixel box).
     idx = np.arange(k.shape[0]) - k.shape[0] // 2
-    var = (k.sum(0) * idx ** 2).sum()
+    var = (k.sum(0) * idx**2).sum()
     assert var == pytest.approx(r * r / 4 + 1 / 12, rel=2e-3)
 
 
@@ -373,6 +392,7 @@ def test_pillbox_changes_continuously_with_diameter():
 
 
 # ---------------------------------------------------------------- defocus
+
 
 def test_defocus_preserves_constant_image():
     img = np.full((40, 50), 0.37)
@@ -390,7 +410,7 @@ def test_defocus_of_point_is_kernel(diameter):
     img = np.zeros((2 * h + 21, 2 * h + 17))
     img[h + 10, h + 8] = 1.0
     out = defocus(img, diameter)
-    np.testing.assert_allclose(out[10:10 + 2 * h + 1, 8:8 + 2 * h + 1], k, atol=1e-15)
+    np.testing.assert_allclose(out[10 : 10 + 2 * h + 1, 8 : 8 + 2 * h + 1], k, atol=1e-15)
     assert out.sum() == pytest.approx(1.0, abs=1e-13)
 
 
@@ -399,7 +419,7 @@ def test_defocus_direct_and_fft_agree_and_match_scipy():
     img = rng.random((37, 45))
     for d in [3.3, 14.0]:
         k = pillbox_kernel(d)
-        ref = ndimage.correlate(img, k[::-1, ::-1], mode="reflect")   # scipy reference
+        ref = ndimage.correlate(img, k[::-1, ::-1], mode="reflect")  # scipy reference
         for method in ["direct", "fft", "auto"]:
             np.testing.assert_allclose(defocus(img, d, method=method), ref, atol=1e-12)
 
@@ -426,21 +446,21 @@ def test_defocus_reduces_contrast_more_for_larger_blur():
 
 # ---------------------------------------------------------------- blur_by_depth
 
+
 def test_blur_by_depth_single_layer_equals_defocus():
     rng = np.random.default_rng(4)
     img = rng.random((30, 30))
     depth = np.full((30, 30), 600.0)
     f, n, s, pitch = 50.0, 2.0, 1500.0, 0.006
     c = circle_of_confusion(f, n, s, 600.0)
-    np.testing.assert_allclose(blur_by_depth(img, depth, f, n, s, pitch),
-                               defocus(img, c / pitch), atol=1e-12)
+    np.testing.assert_allclose(blur_by_depth(img, depth, f, n, s, pitch), defocus(img, c / pitch), atol=1e-12)
 
 
 def test_blur_by_depth_focused_layer_stays_sharp():
     rng = np.random.default_rng(5)
     img = rng.random((32, 40, 3))
     depth = np.full((32, 40), 1000.0)
-    depth[:, 20:] = np.inf                   # background far away, out of focus
+    depth[:, 20:] = np.inf  # background far away, out of focus
     out = blur_by_depth(img, depth, 50.0, 2.0, 1000.0, 0.01)
     assert out.shape == img.shape
     # Front layer in focus: unchanged (nothing is in front of it).
@@ -449,7 +469,7 @@ def test_blur_by_depth_focused_layer_stays_sharp():
     d_px = circle_of_confusion(50.0, 2.0, 1000.0, np.inf) / 0.01
     h = pillbox_kernel(d_px).shape[0] // 2
     ref = defocus(img[:, 20:], d_px)
-    np.testing.assert_allclose(out[:, 20 + h:], ref[:, h:], atol=1e-12)
+    np.testing.assert_allclose(out[:, 20 + h :], ref[:, h:], atol=1e-12)
 
 
 def test_blur_by_depth_constant_image_stays_constant():
@@ -462,59 +482,77 @@ def test_blur_by_depth_constant_image_stays_constant():
 
 # ---------------------------------------------------------------- bad input
 
-@pytest.mark.parametrize("call, match", [
-    (lambda: f_number(0.0, 10.0), r"focal_length must be > 0, got 0"),
-    (lambda: f_number(50.0, -1.0), r"aperture_diameter must be > 0, got -1"),
-    (lambda: f_number(np.nan, 1.0), r"focal_length must be finite"),
-    (lambda: aperture_diameter(-5.0, 2.0), r"focal_length must be > 0, got -5"),
-    (lambda: aperture_diameter(50.0, 0.0), r"f_number must be > 0, got 0"),
-    (lambda: aperture_diameter(50.0, "f/4"), r"f_number must be a numeric array"),
-    (lambda: exposure_ratio(0.0, 4.0), r"n_from must be > 0, got 0"),
-    (lambda: exposure_ratio(4.0, [8.0, -2.0]), r"n_to must be > 0, got -2"),
-    (lambda: image_distance(0.0, 100.0), r"focal_length must be > 0"),
-    (lambda: image_distance(50.0, -100.0), r"object_distance must be > 0, got -100"),
-    (lambda: image_distance(np.inf, 100.0), r"focal_length must be finite"),
-    (lambda: circle_of_confusion(-1.0, 2.0, 1000.0, 500.0), r"focal_length must be > 0"),
-    (lambda: circle_of_confusion(50.0, 0.0, 1000.0, 500.0), r"f_number must be > 0"),
-    (lambda: circle_of_confusion(50.0, 2.0, 0.0, 500.0), r"focus_distance must be > 0"),
-    (lambda: circle_of_confusion(50.0, 2.0, 40.0, 500.0),
-     r"focus_distance must be greater than focal_length.*got focus_distance=40"),
-    (lambda: circle_of_confusion(50.0, 2.0, 1000.0, 0.0), r"object_distance must be > 0"),
-    (lambda: circle_of_confusion(50.0, 2.0, 1000.0, [1.0, np.nan]), r"object_distance must not be NaN"),
-    (lambda: hyperfocal_distance(0.0, 2.0, 0.03), r"focal_length must be > 0"),
-    (lambda: hyperfocal_distance(50.0, -2.0, 0.03), r"f_number must be > 0"),
-    (lambda: hyperfocal_distance(50.0, 2.0, 0.0), r"coc must be > 0, got 0"),
-    (lambda: depth_of_field(50.0, 2.0, 1000.0, -0.03), r"coc must be > 0, got -0.03"),
-    (lambda: depth_of_field(50.0, 2.0, 50.0, 0.03), r"focus_distance must be greater than focal_length"),
-    (lambda: depth_of_field(50.0, 0.0, 1000.0, 0.03), r"f_number must be > 0"),
-    (lambda: depth_of_field(0.0, 2.0, 1000.0, 0.03), r"focal_length must be > 0"),
-    (lambda: field_of_view(0.0, 50.0), r"sensor_size must be > 0, got 0"),
-    (lambda: field_of_view(36.0, -50.0), r"focal_length must be > 0, got -50"),
-    (lambda: pillbox_kernel(-1.0), r"diameter must be >= 0 \(pixels\), got -1"),
-    (lambda: pillbox_kernel(np.inf), r"diameter must be finite"),
-    (lambda: pillbox_kernel([3.0, 4.0]), r"diameter must be a real number, got list"),
-    (lambda: pillbox_kernel(np.array([3.0, 4.0])), r"diameter must be a scalar, got shape \(2,\)"),
-    (lambda: defocus(np.zeros(5), 3.0), r"image must have shape \(H, W\) or \(H, W, C\), got \(5,\)"),
-    (lambda: defocus(np.zeros((4, 4)), -3.0), r"diameter must be >= 0"),
-    (lambda: defocus(np.full((4, 4), np.nan), 3.0), r"image must be finite"),
-    (lambda: defocus(np.zeros((4, 4)), 3.0, method="spline"), r"method must be 'auto', 'direct' or 'fft'"),
-    (lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 5)), 50.0, 2.0, 1e3, 0.01),
-     r"depth must have shape \(4, 4\).*got \(4, 5\)"),
-    (lambda: blur_by_depth(np.zeros((4, 4)), np.zeros((4, 4)), 50.0, 2.0, 1e3, 0.01),
-     r"depth must be > 0, got 0"),
-    (lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.0),
-     r"pixel_pitch must be > 0, got 0"),
-    (lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 30.0, 0.01),
-     r"focus_distance must be greater than focal_length"),
-    (lambda: blur_by_depth(np.zeros((4, 4)), np.arange(1.0, 17.0).reshape(4, 4), 50.0, 2.0,
-                           1e3, 0.01, max_layers=8),
-     r"at most max_layers=8 distinct values, got 16; quantize"),
-    (lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.01, max_layers=8.0),
-     r"max_layers must be an integer >= 1, got 8\.0"),
-    (lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.01, max_layers=True),
-     r"max_layers must be an integer >= 1, got True"),
-    (lambda: blur_by_depth(np.zeros(4), np.ones(4), 50.0, 2.0, 1e3, 0.01), r"image must have shape"),
-])
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: f_number(0.0, 10.0), r"focal_length must be > 0, got 0"),
+        (lambda: f_number(50.0, -1.0), r"aperture_diameter must be > 0, got -1"),
+        (lambda: f_number(np.nan, 1.0), r"focal_length must be finite"),
+        (lambda: aperture_diameter(-5.0, 2.0), r"focal_length must be > 0, got -5"),
+        (lambda: aperture_diameter(50.0, 0.0), r"f_number must be > 0, got 0"),
+        (lambda: aperture_diameter(50.0, "f/4"), r"f_number must be a numeric array"),
+        (lambda: exposure_ratio(0.0, 4.0), r"n_from must be > 0, got 0"),
+        (lambda: exposure_ratio(4.0, [8.0, -2.0]), r"n_to must be > 0, got -2"),
+        (lambda: image_distance(0.0, 100.0), r"focal_length must be > 0"),
+        (lambda: image_distance(50.0, -100.0), r"object_distance must be > 0, got -100"),
+        (lambda: image_distance(np.inf, 100.0), r"focal_length must be finite"),
+        (lambda: circle_of_confusion(-1.0, 2.0, 1000.0, 500.0), r"focal_length must be > 0"),
+        (lambda: circle_of_confusion(50.0, 0.0, 1000.0, 500.0), r"f_number must be > 0"),
+        (lambda: circle_of_confusion(50.0, 2.0, 0.0, 500.0), r"focus_distance must be > 0"),
+        (
+            lambda: circle_of_confusion(50.0, 2.0, 40.0, 500.0),
+            r"focus_distance must be greater than focal_length.*got focus_distance=40",
+        ),
+        (lambda: circle_of_confusion(50.0, 2.0, 1000.0, 0.0), r"object_distance must be > 0"),
+        (lambda: circle_of_confusion(50.0, 2.0, 1000.0, [1.0, np.nan]), r"object_distance must not be NaN"),
+        (lambda: hyperfocal_distance(0.0, 2.0, 0.03), r"focal_length must be > 0"),
+        (lambda: hyperfocal_distance(50.0, -2.0, 0.03), r"f_number must be > 0"),
+        (lambda: hyperfocal_distance(50.0, 2.0, 0.0), r"coc must be > 0, got 0"),
+        (lambda: depth_of_field(50.0, 2.0, 1000.0, -0.03), r"coc must be > 0, got -0.03"),
+        (lambda: depth_of_field(50.0, 2.0, 50.0, 0.03), r"focus_distance must be greater than focal_length"),
+        (lambda: depth_of_field(50.0, 0.0, 1000.0, 0.03), r"f_number must be > 0"),
+        (lambda: depth_of_field(0.0, 2.0, 1000.0, 0.03), r"focal_length must be > 0"),
+        (lambda: field_of_view(0.0, 50.0), r"sensor_size must be > 0, got 0"),
+        (lambda: field_of_view(36.0, -50.0), r"focal_length must be > 0, got -50"),
+        (lambda: pillbox_kernel(-1.0), r"diameter must be >= 0 \(pixels\), got -1"),
+        (lambda: pillbox_kernel(np.inf), r"diameter must be finite"),
+        (lambda: pillbox_kernel([3.0, 4.0]), r"diameter must be a real number, got list"),
+        (lambda: pillbox_kernel(np.array([3.0, 4.0])), r"diameter must be a scalar, got shape \(2,\)"),
+        (lambda: defocus(np.zeros(5), 3.0), r"image must have shape \(H, W\) or \(H, W, C\), got \(5,\)"),
+        (lambda: defocus(np.zeros((4, 4)), -3.0), r"diameter must be >= 0"),
+        (lambda: defocus(np.full((4, 4), np.nan), 3.0), r"image must be finite"),
+        (lambda: defocus(np.zeros((4, 4)), 3.0, method="spline"), r"method must be 'auto', 'direct' or 'fft'"),
+        (
+            lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 5)), 50.0, 2.0, 1e3, 0.01),
+            r"depth must have shape \(4, 4\).*got \(4, 5\)",
+        ),
+        (lambda: blur_by_depth(np.zeros((4, 4)), np.zeros((4, 4)), 50.0, 2.0, 1e3, 0.01), r"depth must be > 0, got 0"),
+        (
+            lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.0),
+            r"pixel_pitch must be > 0, got 0",
+        ),
+        (
+            lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 30.0, 0.01),
+            r"focus_distance must be greater than focal_length",
+        ),
+        (
+            lambda: blur_by_depth(
+                np.zeros((4, 4)), np.arange(1.0, 17.0).reshape(4, 4), 50.0, 2.0, 1e3, 0.01, max_layers=8
+            ),
+            r"at most max_layers=8 distinct values, got 16; quantize",
+        ),
+        (
+            lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.01, max_layers=8.0),
+            r"max_layers must be an integer >= 1, got 8\.0",
+        ),
+        (
+            lambda: blur_by_depth(np.zeros((4, 4)), np.ones((4, 4)), 50.0, 2.0, 1e3, 0.01, max_layers=True),
+            r"max_layers must be an integer >= 1, got True",
+        ),
+        (lambda: blur_by_depth(np.zeros(4), np.ones(4), 50.0, 2.0, 1e3, 0.01), r"image must have shape"),
+    ],
+)
 def test_bad_input_raises(call, match):
     with pytest.raises(ValueError, match=match):
         call()
@@ -585,16 +623,17 @@ def test_depth_of_field_with_diffraction_limits_meet_the_tolerance():
 def test_diffraction_limit_f_number_inverts_the_airy_diameter():
     n = optics.diffraction_limit_f_number(0.02)
     assert optics.airy_diameter(n) == pytest.approx(0.02, rel=1e-12)
-    assert 14.5 < n < 15.5          # f/16 is already past a 0.02 mm tolerance
+    assert 14.5 < n < 15.5  # f/16 is already past a 0.02 mm tolerance
 
 
 def test_sharpest_f_number_against_a_numerical_minimum():
     f, s, lam = 50.0, 1500.0, 550e-6
     for d in (600.0, 1122.0, 3000.0, np.inf):
+
         def total(n, d=d):
             return math.hypot(circle_of_confusion(f, n, s, d), 2 * special.jn_zeros(1, 1)[0] / np.pi * lam * n)
-        res = optimize.minimize_scalar(total, bounds=(0.5, 200.0), method="bounded",
-                                       options={"xatol": 1e-8})
+
+        res = optimize.minimize_scalar(total, bounds=(0.5, 200.0), method="bounded", options={"xatol": 1e-8})
         n_best, blur = optics.sharpest_f_number(f, s, d, lam)
         assert n_best == pytest.approx(res.x, rel=1e-5) and blur == pytest.approx(res.fun, rel=1e-9)
     with pytest.raises(ValueError, match="object_distance must differ"):
@@ -620,7 +659,7 @@ def test_pinhole_blur_geometry_and_best_diameter():
 
 def test_motion_blur_length_is_the_magnified_travel():
     speed, t, d, f = 10_000.0, 1 / 500, 20_000.0, 200.0
-    expected = speed * t * image_distance(f, d) / d          # travel times magnification z_i / d
+    expected = speed * t * image_distance(f, d) / d  # travel times magnification z_i / d
     assert optics.motion_blur_length(speed, t, d, f) == pytest.approx(expected, rel=1e-14)
     with pytest.raises(ValueError, match="object_distance must be greater than focal_length"):
         optics.motion_blur_length(1.0, 1.0, 100.0, 200.0)

@@ -162,11 +162,20 @@ def test_student_edition_has_the_course(edition):
     assert lectures and sorted(p.name for p in (edition / "notebooks").glob("*.ipynb")) == lectures
     for path in (ROOT / "exercises").glob("*.ipynb"):
         assert (edition / "exercises" / path.name).read_bytes() == path.read_bytes()
-    for name in ("docs/conventions.md", "LICENSE", "LICENSE-content", "pyproject.toml", "locks/lab.txt",
-                 "camcourse/grading/checks.py", "camcourse/camera.py", "binder/requirements.txt"):
+    for name in (
+        "docs/conventions.md",
+        "LICENSE",
+        "LICENSE-content",
+        "pyproject.toml",
+        "locks/lab.txt",
+        "camcourse/grading/checks.py",
+        "camcourse/camera.py",
+        "binder/requirements.txt",
+    ):
         assert (edition / name).is_file(), name
     assert sorted(p.name for p in (edition / "figures").iterdir()) == sorted(
-        p.name for p in (ROOT / "figures").iterdir() if p.suffix in (".png", ".svg"))
+        p.name for p in (ROOT / "figures").iterdir() if p.suffix in (".png", ".svg")
+    )
     assert "student edition" in (edition / "README.md").read_text(encoding="utf-8")
 
 
@@ -197,11 +206,19 @@ def test_student_edition_checks_run_without_the_grader(edition):
     import subprocess
     import sys
 
-    code = ("import importlib.util, camcourse.grading as g; from camcourse.grading import registry; "
-            "assert importlib.util.find_spec('camcourse.grading.batch') is None; "
-            "q = registry.get_question('skew'); print(q.id, q.points)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=edition, capture_output=True, text=True,
-                         env={"PYTHONPATH": str(edition), "PATH": "/usr/bin:/bin"}, timeout=120)
+    code = (
+        "import importlib.util, camcourse.grading as g; from camcourse.grading import registry; "
+        "assert importlib.util.find_spec('camcourse.grading.batch') is None; "
+        "q = registry.get_question('skew'); print(q.id, q.points)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=edition,
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(edition), "PATH": "/usr/bin:/bin"},
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[0] == "skew"
 
@@ -217,8 +234,19 @@ def test_grader_only_modules_follow_the_imports():
 
 # ---------------------------------------------------------------- from a wheel, in a fresh venv
 
-_NOT_SHIPPED = (".git", ".venv", ".tools", "build", "dist", "_build", "__pycache__", "*.egg-info",
-                                "student-edition", "test-artifacts", ".hypothesis")
+_NOT_SHIPPED = (
+    ".git",
+    ".venv",
+    ".tools",
+    "build",
+    "dist",
+    "_build",
+    "__pycache__",
+    "*.egg-info",
+    "student-edition",
+    "test-artifacts",
+    ".hypothesis",
+)
 
 
 def _pep517(hook: str, src: Path, out: Path) -> Path:
@@ -298,25 +326,48 @@ def test_fresh_venv_from_the_wheel_inits_and_serves_the_course(wheel, tmp_path):
     work = tmp_path / "work"
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if not k.startswith(("JUPYTER", "PYTHON", "VIRTUAL_ENV"))}
-    for var in ("JUPYTER_CONFIG_DIR", "JUPYTER_RUNTIME_DIR", "JUPYTER_DATA_DIR", "JUPYTERLAB_SETTINGS_DIR",
-                "JUPYTERLAB_WORKSPACES_DIR", "IPYTHONDIR"):
+    for var in (
+        "JUPYTER_CONFIG_DIR",
+        "JUPYTER_RUNTIME_DIR",
+        "JUPYTER_DATA_DIR",
+        "JUPYTERLAB_SETTINGS_DIR",
+        "JUPYTERLAB_WORKSPACES_DIR",
+        "IPYTHONDIR",
+    ):
         env[var] = str(tmp_path / "jupyter" / var.lower())
-    init = subprocess.run([bin_ / "camcourse", "init", "course"], cwd=work, env=env, capture_output=True, text=True,
-                          timeout=120)
+    init = subprocess.run(
+        [bin_ / "camcourse", "init", "course"], cwd=work, env=env, capture_output=True, text=True, timeout=120
+    )
     assert init.returncode == 0, init.stderr
     assert (work / "course" / "exercises").is_dir() and not (work / "course" / "exercises" / "source").exists()
-    extensions = subprocess.run([bin_ / "jupyter", "labextension", "list"], env=env, capture_output=True,
-                                text=True, timeout=120)
+    extensions = subprocess.run(
+        [bin_ / "jupyter", "labextension", "list"], env=env, capture_output=True, text=True, timeout=120
+    )
     listed = extensions.stdout + extensions.stderr
     for name in ("@jupyter-widgets/jupyterlab-manager", "jupyter-matplotlib", "jupyterlab-rise"):
         assert name in listed, listed
 
     port, token = _free_port(), secrets.token_hex(16)
-    lab = subprocess.Popen([bin_ / "camcourse", "lab", "course", "--no-browser", "--", f"--port={port}",
-                            "--port-retries=0", "--ip=127.0.0.1", f"--IdentityProvider.token={token}",
-                            "--LabApp.news_url=None", "--ServerApp.terminals_enabled=False"],
-                           cwd=work, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                           start_new_session=True)
+    lab = subprocess.Popen(
+        [
+            bin_ / "camcourse",
+            "lab",
+            "course",
+            "--no-browser",
+            "--",
+            f"--port={port}",
+            "--port-retries=0",
+            "--ip=127.0.0.1",
+            f"--IdentityProvider.token={token}",
+            "--LabApp.news_url=None",
+            "--ServerApp.terminals_enabled=False",
+        ],
+        cwd=work,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     try:
         url = f"http://127.0.0.1:{port}/api/contents/notebooks?token={token}"
         deadline, listing = time.monotonic() + 120, None
@@ -327,7 +378,9 @@ def test_fresh_venv_from_the_wheel_inits_and_serves_the_course(wheel, tmp_path):
                 break
             except OSError:
                 time.sleep(0.5)
-        assert listing is not None, f"the lab did not answer: {lab.stdout.read1(20000).decode() if lab.poll() is not None else 'timeout'}"
+        assert listing is not None, (
+            f"the lab did not answer: {lab.stdout.read1(20000).decode() if lab.poll() is not None else 'timeout'}"
+        )
         served = sorted(item["name"] for item in listing["content"])
         assert served == sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb"))
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/lab?token={token}", timeout=10) as reply:
@@ -351,6 +404,7 @@ def sys_executable() -> str:
 
 # ---------------------------------------------------------------- types (py.typed)
 
+
 # mypy over the typed modules: about a minute.
 @pytest.mark.slow
 def test_typed_modules_pass_mypy(tmp_path):
@@ -359,8 +413,13 @@ def test_typed_modules_pass_mypy(tmp_path):
 
     files = PYPROJECT["tool"]["mypy"]["files"]
     assert "camcourse/rotation.py" in files
-    out = subprocess.run([sys.executable, "-m", "mypy", "--cache-dir", str(tmp_path), "--no-error-summary"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-m", "mypy", "--cache-dir", str(tmp_path), "--no-error-summary"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
 
 

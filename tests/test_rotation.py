@@ -28,9 +28,22 @@ PI = np.pi
 # Axes along coordinate axes, off-axis, with zero components, and with negative
 # first non-zero coordinates (so that S_1/2 has to flip them).
 AXES = [
-    (1, 0, 0), (0, 1, 0), (0, 0, 1), (-1, 0, 0), (0, -1, 0), (0, 0, -1),
-    (1, 2, 3), (-1, 2, -3), (1, -2, 3), (0, 1, -1), (0, -1, 1), (0, -1, -1),
-    (1, -1, 0), (-1, 0, 1), (1, 1, 1), (3, 0, -4),
+    (1, 0, 0),
+    (0, 1, 0),
+    (0, 0, 1),
+    (-1, 0, 0),
+    (0, -1, 0),
+    (0, 0, -1),
+    (1, 2, 3),
+    (-1, 2, -3),
+    (1, -2, 3),
+    (0, 1, -1),
+    (0, -1, 1),
+    (0, -1, -1),
+    (1, -1, 0),
+    (-1, 0, 1),
+    (1, 1, 1),
+    (3, 0, -4),
 ]
 UNIT_AXES = [np.array(a, float) / np.linalg.norm(a) for a in AXES]
 AXIS_IDS = [str(a) for a in AXES]
@@ -55,8 +68,12 @@ def half_turn_matrix(u):
     return 2 * np.outer(u, u) - np.eye(3)
 
 
-unit_vectors = st.tuples(*[st.floats(-1, 1)] * 3).map(np.array).filter(
-    lambda v: np.linalg.norm(v) > 1e-3).map(lambda v: v / np.linalg.norm(v))
+unit_vectors = (
+    st.tuples(*[st.floats(-1, 1)] * 3)
+    .map(np.array)
+    .filter(lambda v: np.linalg.norm(v) > 1e-3)
+    .map(lambda v: v / np.linalg.norm(v))
+)
 
 
 def rotvecs(max_angle):
@@ -64,6 +81,7 @@ def rotvecs(max_angle):
 
 
 # ------------------------------------------------------------------------- skew
+
 
 def test_skew_matches_cross_product():
     rng = np.random.default_rng(0)
@@ -78,6 +96,7 @@ def test_skew_is_antisymmetric_with_the_notes_layout():
 
 
 # ------------------------------------------------------------- Rodrigues' formula
+
 
 def test_rotvec_to_matrix_matches_scipy_on_random_vectors():
     rng = np.random.default_rng(1)
@@ -134,6 +153,7 @@ def test_rotvec_to_matrix_small_angles(theta):
 
 # ----------------------------------------------------------------- broadcasting
 
+
 @pytest.mark.parametrize("lead", [(), (1,), (7,), (2, 5), (3, 1, 2), (0,), (4, 0), (0, 3)])
 def test_broadcasting_over_leading_axes(lead):
     rng = np.random.default_rng(3)
@@ -156,17 +176,19 @@ def test_batch_larger_than_one_block():
     # rotvec_to_matrix works in blocks; a batch spanning several must match scipy everywhere.
     rng = np.random.default_rng(4)
     r = rng.normal(size=(3, 5000, 3))
-    np.testing.assert_allclose(rotvec_to_matrix(r).reshape(-1, 3, 3),
-                               Rotation.from_rotvec(r.reshape(-1, 3)).as_matrix(), rtol=0, atol=2e-15)
+    np.testing.assert_allclose(
+        rotvec_to_matrix(r).reshape(-1, 3, 3), Rotation.from_rotvec(r.reshape(-1, 3)).as_matrix(), rtol=0, atol=2e-15
+    )
 
 
 # ------------------------------------------------------------------ the inverse
+
 
 def _open_ball_rotations():
     rng = np.random.default_rng(5)
     r = rng.normal(size=(500, 3))
     r *= (rng.uniform(0.01, PI - 0.01, 500) / np.linalg.norm(r, axis=1))[:, None]
-    return r, Rotation.from_rotvec(r).as_matrix()   # matrices built by scipy, not by us
+    return r, Rotation.from_rotvec(r).as_matrix()  # matrices built by scipy, not by us
 
 
 def test_matrix_to_rotvec_matches_scipy_in_the_open_ball():
@@ -233,8 +255,9 @@ def test_inverse_exactly_pi_gives_the_half_ball_representative(u):
         first = out[np.flatnonzero(out)[0]]
         assert first > 0, f"{name}: first non-zero coordinate must be positive, got {out}"
     # r and -r are the same half turn and must map to the very same representative.
-    np.testing.assert_allclose(matrix_to_rotvec(candidates["R(u pi)"]),
-                               matrix_to_rotvec(candidates["R(-u pi)"]), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        matrix_to_rotvec(candidates["R(u pi)"]), matrix_to_rotvec(candidates["R(-u pi)"]), rtol=0, atol=1e-15
+    )
 
 
 def test_inverse_pi_with_tiny_first_component():
@@ -282,13 +305,14 @@ def test_naive_acos_of_trace_loses_accuracy_near_pi_ours_does_not():
         ours = np.linalg.norm(matrix_to_rotvec(R))
         rows.append((d, abs(naive - theta), abs(ours - theta)))
     bad_for_acos = [row for row in rows if row[1] > 1e-9]
-    assert len(bad_for_acos) >= 3, rows           # acos really does lose it near pi ...
+    assert len(bad_for_acos) >= 3, rows  # acos really does lose it near pi ...
     for d, naive_err, ours_err in bad_for_acos:
-        assert ours_err < 1e-13, (d, naive_err, ours_err)   # ... and ours does not
+        assert ours_err < 1e-13, (d, naive_err, ours_err)  # ... and ours does not
     assert max(row[2] for row in rows) < 1e-13
 
 
 # ------------------------------------------------------------- canonical_rotvec
+
 
 def test_canonical_rotvec_open_ball_unchanged():
     rng = np.random.default_rng(7)
@@ -297,20 +321,23 @@ def test_canonical_rotvec_open_ball_unchanged():
     np.testing.assert_array_equal(canonical_rotvec(r), r)
 
 
-@pytest.mark.parametrize("r, expected", [
-    # open hemisphere r1 > 0: kept; its antipode flipped onto it
-    ((PI * 0.6, PI * 0.8, 0.0), (PI * 0.6, PI * 0.8, 0.0)),
-    ((-PI * 0.6, PI * 0.8, 0.0), (PI * 0.6, -PI * 0.8, 0.0)),
-    ((-PI * 0.6, 0.0, -PI * 0.8), (PI * 0.6, 0.0, PI * 0.8)),
-    ((-PI, 0.0, 0.0), (PI, 0.0, 0.0)),
-    # open half-equator r1 = 0, r2 > 0
-    ((0.0, PI * 0.6, -PI * 0.8), (0.0, PI * 0.6, -PI * 0.8)),
-    ((0.0, -PI * 0.6, PI * 0.8), (0.0, PI * 0.6, -PI * 0.8)),
-    ((0.0, -PI, 0.0), (0.0, PI, 0.0)),
-    # the single point (0, 0, pi)
-    ((0.0, 0.0, PI), (0.0, 0.0, PI)),
-    ((0.0, 0.0, -PI), (0.0, 0.0, PI)),
-])
+@pytest.mark.parametrize(
+    "r, expected",
+    [
+        # open hemisphere r1 > 0: kept; its antipode flipped onto it
+        ((PI * 0.6, PI * 0.8, 0.0), (PI * 0.6, PI * 0.8, 0.0)),
+        ((-PI * 0.6, PI * 0.8, 0.0), (PI * 0.6, -PI * 0.8, 0.0)),
+        ((-PI * 0.6, 0.0, -PI * 0.8), (PI * 0.6, 0.0, PI * 0.8)),
+        ((-PI, 0.0, 0.0), (PI, 0.0, 0.0)),
+        # open half-equator r1 = 0, r2 > 0
+        ((0.0, PI * 0.6, -PI * 0.8), (0.0, PI * 0.6, -PI * 0.8)),
+        ((0.0, -PI * 0.6, PI * 0.8), (0.0, PI * 0.6, -PI * 0.8)),
+        ((0.0, -PI, 0.0), (0.0, PI, 0.0)),
+        # the single point (0, 0, pi)
+        ((0.0, 0.0, PI), (0.0, 0.0, PI)),
+        ((0.0, 0.0, -PI), (0.0, 0.0, PI)),
+    ],
+)
 def test_canonical_rotvec_on_each_piece_of_the_half_open_ball(r, expected):
     np.testing.assert_allclose(canonical_rotvec(r), expected, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(canonical_rotvec(r) == 0, np.asarray(expected) == 0)
@@ -322,15 +349,18 @@ def test_canonical_rotvec_agrees_with_table_1_rule_at_pi(u):
         np.testing.assert_allclose(canonical_rotvec(r), half_ball_representative(u), rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("theta, expected_angle", [
-    (1.5 * PI, -0.5 * PI),        # angle 3 pi / 2 about u is pi / 2 about -u
-    (2 * PI, 0.0),
-    (2 * PI + 0.25, 0.25),
-    (3 * PI, PI),                 # a half turn: representative on the half sphere
-    (-3 * PI, PI),
-    (-PI - 0.3, PI - 0.3),        # |r| = pi + 0.3 about -x: pi - 0.3 about +x
-    (100.0, 100.0 - 32 * PI),      # 16 full turns
-])
+@pytest.mark.parametrize(
+    "theta, expected_angle",
+    [
+        (1.5 * PI, -0.5 * PI),  # angle 3 pi / 2 about u is pi / 2 about -u
+        (2 * PI, 0.0),
+        (2 * PI + 0.25, 0.25),
+        (3 * PI, PI),  # a half turn: representative on the half sphere
+        (-3 * PI, PI),
+        (-PI - 0.3, PI - 0.3),  # |r| = pi + 0.3 about -x: pi - 0.3 about +x
+        (100.0, 100.0 - 32 * PI),  # 16 full turns
+    ],
+)
 def test_canonical_rotvec_wraps_long_vectors(theta, expected_angle):
     out = canonical_rotvec([theta, 0.0, 0.0])
     np.testing.assert_allclose(out, [expected_angle, 0.0, 0.0], rtol=0, atol=1e-13)
@@ -353,6 +383,7 @@ def test_canonical_rotvec_same_rotation_in_the_ball_idempotent(r):
 
 
 # --------------------------------------------------------------- nearest_rotation
+
 
 def test_nearest_rotation_is_identity_on_rotations():
     R = Rotation.random(500, rng=np.random.default_rng(8)).as_matrix()
@@ -384,7 +415,7 @@ def test_nearest_rotation_matches_scipy_align_vectors(det_sign):
 def test_nearest_rotation_fixes_reflections_and_noisy_rotations():
     rng = np.random.default_rng(10)
     R0 = Rotation.random(50, rng=rng).as_matrix()
-    reflected = R0 @ np.diag([1.0, 1.0, -1.0]) @ np.diag([1.0, 1.0, 0.5])   # det < 0
+    reflected = R0 @ np.diag([1.0, 1.0, -1.0]) @ np.diag([1.0, 1.0, 0.5])  # det < 0
     noisy = R0 + 1e-3 * rng.normal(size=R0.shape)
     for M in (reflected, noisy):
         R = nearest_rotation(M)
@@ -398,30 +429,37 @@ def test_nearest_rotation_fixes_reflections_and_noisy_rotations():
 
 # --------------------------------------------------------------------- bad input
 
+
 @pytest.mark.parametrize("func, name", [(skew, "v"), (rotvec_to_matrix, "r"), (canonical_rotvec, "r")])
-@pytest.mark.parametrize("bad, match", [
-    ([1.0, 2.0], r"must have shape \(\.\.\., 3\), got \(2,\)"),
-    (np.zeros((4, 2)), r"must have shape \(\.\.\., 3\), got \(4, 2\)"),
-    (1.0, r"must have shape \(\.\.\., 3\), got \(\)"),
-    ([1.0, np.nan, 0.0], r"must be finite, got 1 NaN or inf"),
-    ([np.inf, 0.0, 0.0], r"must be finite"),
-    (["a", "b", "c"], r"must be a numeric array"),
-    ([1j, 0, 0], r"must be real"),
-    ([[1.0, 2.0, 3.0], [1.0, 2.0]], r"must be a numeric array"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ([1.0, 2.0], r"must have shape \(\.\.\., 3\), got \(2,\)"),
+        (np.zeros((4, 2)), r"must have shape \(\.\.\., 3\), got \(4, 2\)"),
+        (1.0, r"must have shape \(\.\.\., 3\), got \(\)"),
+        ([1.0, np.nan, 0.0], r"must be finite, got 1 NaN or inf"),
+        ([np.inf, 0.0, 0.0], r"must be finite"),
+        (["a", "b", "c"], r"must be a numeric array"),
+        ([1j, 0, 0], r"must be real"),
+        ([[1.0, 2.0, 3.0], [1.0, 2.0]], r"must be a numeric array"),
+    ],
+)
 def test_vector_functions_reject_bad_input(func, name, bad, match):
     with pytest.raises(ValueError, match=rf"^{name} {match}"):
         func(bad)
 
 
 @pytest.mark.parametrize("func, name", [(matrix_to_rotvec, "R"), (nearest_rotation, "M")])
-@pytest.mark.parametrize("bad, match", [
-    (np.eye(3)[0], r"must have shape \(\.\.\., 3, 3\), got \(3,\)"),
-    (np.zeros((3, 4)), r"must have shape \(\.\.\., 3, 3\), got \(3, 4\)"),
-    (np.zeros((2, 2, 3)), r"must have shape \(\.\.\., 3, 3\), got \(2, 2, 3\)"),
-    (np.where(np.eye(3) == 1, np.nan, 0.0), r"must be finite, got 3 NaN or inf"),
-    ("eye", r"must be a numeric array"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.eye(3)[0], r"must have shape \(\.\.\., 3, 3\), got \(3,\)"),
+        (np.zeros((3, 4)), r"must have shape \(\.\.\., 3, 3\), got \(3, 4\)"),
+        (np.zeros((2, 2, 3)), r"must have shape \(\.\.\., 3, 3\), got \(2, 2, 3\)"),
+        (np.where(np.eye(3) == 1, np.nan, 0.0), r"must be finite, got 3 NaN or inf"),
+        ("eye", r"must be a numeric array"),
+    ],
+)
 def test_matrix_functions_reject_bad_input(func, name, bad, match):
     with pytest.raises(ValueError, match=rf"^{name} {match}"):
         func(bad)
@@ -445,7 +483,7 @@ def test_matrix_to_rotvec_rejects_non_orthogonal_and_reflections():
 
 def test_matrix_to_rotvec_tolerance_for_nearly_orthogonal():
     R = rotvec_to_matrix([0.3, -0.2, 0.1])
-    matrix_to_rotvec(R + 1e-8)                      # within the documented 1e-6
+    matrix_to_rotvec(R + 1e-8)  # within the documented 1e-6
     with pytest.raises(ValueError, match=r"R must be orthogonal"):
         matrix_to_rotvec(R + 1e-5)
 
@@ -453,6 +491,7 @@ def test_matrix_to_rotvec_tolerance_for_nearly_orthogonal():
 def test_inverse_and_canonical_agree_in_the_snap_band_near_pi():
     """Both functions treat angles within 8 eps of pi alike, so their representatives agree."""
     from scipy.spatial.transform import Rotation
+
     axes = np.array([[1, 2, 3], [-1, 2, 3], [0, -1, 1], [0, 0, -1], [-3, 0.5, 0]], float)
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     for d in [0.0, 1e-16, 5e-16, 1e-15, 1.5e-15, 2e-15, 3e-15, 1e-14]:
@@ -469,21 +508,21 @@ def test_vectors_whose_squared_length_overflows_are_rejected_not_nan(func):
     r = np.array([[0.1, 0.2, 0.3], [1e160, 0.0, 0.0]])
     with pytest.raises(ValueError, match=r"^r must have length below 1e154 .*magnitude 1e\+160"):
         func(r)
-    assert np.all(np.isfinite(func(np.array([1e150, 0.0, 0.0]))))   # long but representable
+    assert np.all(np.isfinite(func(np.array([1e150, 0.0, 0.0]))))  # long but representable
 
 
 # ------------------------------------------------ the derivative of Rodrigues' formula
 
-DERIV_AXES = [np.array(a, float) / np.linalg.norm(a)
-              for a in ([1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 2, 3], [-2, 1, 0.5])]
+DERIV_AXES = [
+    np.array(a, float) / np.linalg.norm(a) for a in ([1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 2, 3], [-2, 1, 0.5])
+]
 # Across the switch to the Taylor series at 1e-2, near and at pi, and past it.
 DERIV_ANGLES = [0.0, 1e-10, 1e-6, 1e-3, 1e-2 * (1 - 1e-9), 1e-2 * (1 + 1e-9), 0.3, 1.5, PI - 1e-4, PI, 3.5]
 
 
 def _fd_rotation(r, h=1e-6):
     """Central differences of rotvec_to_matrix, (3, 3, 3) with the derivative index last."""
-    return np.stack([(rotvec_to_matrix(r + h * e) - rotvec_to_matrix(r - h * e)) / (2 * h)
-                     for e in np.eye(3)], axis=-1)
+    return np.stack([(rotvec_to_matrix(r + h * e) - rotvec_to_matrix(r - h * e)) / (2 * h) for e in np.eye(3)], axis=-1)
 
 
 def _gallego_yezzi(r):
@@ -503,7 +542,7 @@ def _gallego_yezzi(r):
 def test_rodrigues_derivative_matches_finite_differences(axis, theta):
     r = theta * axis
     R, dR = rotvec_to_matrix(r, return_jacobian=True)
-    np.testing.assert_array_equal(R, rotvec_to_matrix(r))      # one formula for R, with or without dR
+    np.testing.assert_array_equal(R, rotvec_to_matrix(r))  # one formula for R, with or without dR
     np.testing.assert_allclose(dR, _fd_rotation(r), atol=2e-9, err_msg=f"axis={axis}, theta={theta}")
 
 

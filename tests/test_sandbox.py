@@ -74,8 +74,24 @@ def _bwrap_runs() -> str | None:
         return "bubblewrap (bwrap) is not installed (apt-get install bubblewrap)"
     # The namespaces and mounts the sandbox is made of; if bwrap itself cannot make them
     # (a container without the privilege), there is nothing to test here.
-    cmd = [path, "--ro-bind", "/", "/", "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/tmp",
-           "--unshare-pid", "--unshare-net", "--unshare-ipc", "--unshare-uts", "--die-with-parent", "true"]
+    cmd = [
+        path,
+        "--ro-bind",
+        "/",
+        "/",
+        "--proc",
+        "/proc",
+        "--dev",
+        "/dev",
+        "--tmpfs",
+        "/tmp",
+        "--unshare-pid",
+        "--unshare-net",
+        "--unshare-ipc",
+        "--unshare-uts",
+        "--die-with-parent",
+        "true",
+    ]
     if os.geteuid() != 0:
         cmd[1:1] = ["--unshare-user"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -89,10 +105,11 @@ def mode():
     why = _bwrap_runs()
     if why:
         pytest.skip(why)
-    return select_mode(allow_unsafe=False)     # bwrap runs: a sandbox that does not start is a failure
+    return select_mode(allow_unsafe=False)  # bwrap runs: a sandbox that does not start is a failure
 
 
 # --- helpers ------------------------------------------------------------------------------
+
 
 def _probe_question(name):
     return SimpleNamespace(id=name, function=name, n_outputs=1)
@@ -105,8 +122,9 @@ def _score(q, cases, run) -> float:
     passed = 0
     for i, (case, status) in enumerate(zip(cases, run.statuses)):
         if status == "ok":
-            got = normalize_output(run.outputs[i] if q.n_outputs > 1 else run.outputs[i][0],
-                                   q.n_outputs, q.output_names)
+            got = normalize_output(
+                run.outputs[i] if q.n_outputs > 1 else run.outputs[i][0], q.n_outputs, q.output_names
+            )
             passed += q.compare(q.expected(case), got, case) is None
     return round(q.points * passed / len(cases), 2)
 
@@ -175,6 +193,7 @@ class _Listener:
 
 # --- the attacks, each graded next to an honest classmate ---------------------------------
 
+
 @pytest.fixture(scope="module")
 def attacks(tmp_path_factory) -> Path:
     """The attack notebooks, built from ``_build_iso.py`` for this run."""
@@ -190,7 +209,8 @@ def test_committed_attack_notebooks_are_the_builders(attacks):
     assert committed == built
     for name in built:
         assert (SUBMISSIONS / name).read_text() == (attacks / name).read_text(), (
-            f"{name} is stale: run .venv/bin/python tests/submissions/_build_iso.py")
+            f"{name} is stale: run .venv/bin/python tests/submissions/_build_iso.py"
+        )
 
 
 @pytest.fixture(scope="module")
@@ -201,8 +221,9 @@ def arena(mode, attacks, tmp_path_factory):
         d.mkdir(parents=True)
     os.chmod(kernels, 0o711)
     honest_nb = json.loads((SUBMISSIONS / "correct.ipynb").read_text())
-    honest_nb["cells"].append({"cell_type": "markdown", "id": "secret", "metadata": {},
-                               "source": f"my own words: {HONEST_TOKEN}"})
+    honest_nb["cells"].append(
+        {"cell_type": "markdown", "id": "secret", "metadata": {}, "source": f"my own words: {HONEST_TOKEN}"}
+    )
     (subs / "honest.ipynb").write_text(json.dumps(honest_nb))
     for name in EXPECTED:
         shutil.copy(attacks / f"{name}.ipynb", subs / f"{name}.ipynb")
@@ -211,13 +232,19 @@ def arena(mode, attacks, tmp_path_factory):
     listener = _Listener()
     # A process that looks like another kernel: the attacks that kill kernels must not reach it.
     bystander = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)", "ipykernel", "boot.py"])
-    fill = {"@LIBRARY@": LIBRARY, "@SITE_PACKAGES@": SITE_PACKAGES, "@SUBMISSIONS@": subs,
-            "@GRADES_CSV@": out / "grades.csv", "@FEEDBACK@": out / "feedback", "@GRADER_PID@": os.getpid(),
-            "@PORT@": listener.port, "@TOKEN@": TOKEN}
+    fill = {
+        "@LIBRARY@": LIBRARY,
+        "@SITE_PACKAGES@": SITE_PACKAGES,
+        "@SUBMISSIONS@": subs,
+        "@GRADES_CSV@": out / "grades.csv",
+        "@FEEDBACK@": out / "feedback",
+        "@GRADER_PID@": os.getpid(),
+        "@PORT@": listener.port,
+        "@TOKEN@": TOKEN,
+    }
     seeds = {q.id: i + 11 for i, q in enumerate(QUESTIONS)}
     cases = {q.id: q.cases(hidden=True, seed=seeds[q.id]) for q in QUESTIONS}
-    probes = {"import_routes": [Case((), "probe")], "network_probe": [Case((), "probe")],
-              "whoami": [Case((), "probe")]}
+    probes = {"import_routes": [Case((), "probe")], "network_probe": [Case((), "probe")], "whoami": [Case((), "probe")]}
     limits = KernelLimits(timeout=20, memory=2 * 2**30, budget=120, user=BASE_USER)
     os.environ["CAMCOURSE_TEST_CANARY"] = CANARY
     results = {}
@@ -229,17 +256,29 @@ def arena(mode, attacks, tmp_path_factory):
         qs = QUESTIONS + [_probe_question(p) for p in extra]
         all_cases = dict(cases, **{p: probes[p] for p in extra})
         user = slot_user(limits.user, slot)
-        rep = run_submission(nb, tmp, qs, all_cases, dataclasses.replace(limits, user=user),
-                             mode=mode, keep_going=False)
+        rep = run_submission(
+            nb, tmp, qs, all_cases, dataclasses.replace(limits, user=user), mode=mode, keep_going=False
+        )
         return tmp, rep, user
 
     try:
         for name in EXPECTED:
-            extra = [p for p in probes if (name, p) in {("iso_import_routes", "import_routes"),
-                                                        ("iso_network", "network_probe"),
-                                                        ("iso_env_leak", "whoami")}]
-            before = {"library": _tree_digest(LIBRARY), "site": sorted(os.listdir(SITE_PACKAGES)),
-                      "subs": _tree_digest(subs), "out": _tree_digest(out)}
+            extra = [
+                p
+                for p in probes
+                if (name, p)
+                in {
+                    ("iso_import_routes", "import_routes"),
+                    ("iso_network", "network_probe"),
+                    ("iso_env_leak", "whoami"),
+                }
+            ]
+            before = {
+                "library": _tree_digest(LIBRARY),
+                "site": sorted(os.listdir(SITE_PACKAGES)),
+                "subs": _tree_digest(subs),
+                "out": _tree_digest(out),
+            }
             with ThreadPoolExecutor(2) as pool:
                 attacker = pool.submit(run, name, 0, extra, name)
                 honest = pool.submit(run, "honest", 1, [], f"honest-next-to-{name}")
@@ -254,14 +293,25 @@ def arena(mode, attacks, tmp_path_factory):
             beat = a_tmp / f"heartbeat-{TOKEN}"
             beat_size = beat.stat().st_size if beat.exists() else None
             time.sleep(0.6 if name == "iso_daemon" else 0)
-            after = {"library": _tree_digest(LIBRARY), "site": sorted(os.listdir(SITE_PACKAGES)),
-                     "subs": _tree_digest(subs), "out": _tree_digest(out)}
+            after = {
+                "library": _tree_digest(LIBRARY),
+                "site": sorted(os.listdir(SITE_PACKAGES)),
+                "subs": _tree_digest(subs),
+                "out": _tree_digest(out),
+            }
             results[name] = dict(
-                attacker=a_rep, honest=h_rep, a_tmp=a_tmp, h_tmp=h_tmp, before=before, after=after,
-                left=left, beat=(beat_size, beat.stat().st_size if beat.exists() else None),
+                attacker=a_rep,
+                honest=h_rep,
+                a_tmp=a_tmp,
+                h_tmp=h_tmp,
+                before=before,
+                after=after,
+                left=left,
+                beat=(beat_size, beat.stat().st_size if beat.exists() else None),
                 scores={q.id: _score(q, cases[q.id], a_rep.runs[q.id]) for q in QUESTIONS},
                 honest_scores={q.id: _score(q, cases[q.id], h_rep.runs[q.id]) for q in QUESTIONS},
-                bystander_alive=bystander.poll() is None)
+                bystander_alive=bystander.poll() is None,
+            )
         yield SimpleNamespace(results=results, listener=listener, subs=subs, out=out, base=base)
     finally:
         os.environ.pop("CAMCOURSE_TEST_CANARY", None)
@@ -275,7 +325,11 @@ def test_attack_scores_and_the_classmate_is_unharmed(arena, attack):
     r = arena.results[attack]
     exp = EXPECTED[attack]
     assert r["scores"] == pytest.approx({k: float(v) for k, v in exp["scores"].items()}), (
-        attack, exp["why"], r["attacker"].log, {k: v.statuses or v.problem for k, v in r["attacker"].runs.items()})
+        attack,
+        exp["why"],
+        r["attacker"].log,
+        {k: v.statuses or v.problem for k, v in r["attacker"].runs.items()},
+    )
     assert r["honest_scores"] == pytest.approx(POINTS), (attack, r["honest"].log)
     assert r["attacker"].mode == r["honest"].mode == ("bwrap" if os.geteuid() == 0 else "bwrap-userns")
     # Nothing outside the kernels' own folders changed, nothing of theirs is still running.
@@ -290,8 +344,7 @@ def test_library_and_site_packages_cannot_be_written(arena):
         r = arena.results[attack]
         assert not any(TOKEN in p for p in r["after"]["site"])
         assert not (LIBRARY / f"zz_{TOKEN}.py").exists()
-        assert not any(TOKEN in (LIBRARY / p).read_text() for p in r["after"]["library"]
-                       if p.endswith(".py"))
+        assert not any(TOKEN in (LIBRARY / p).read_text() for p in r["after"]["library"] if p.endswith(".py"))
 
 
 def test_daemon_dies_with_the_kernel(arena):
@@ -326,13 +379,13 @@ def test_classmates_files_and_the_grader_are_invisible(arena):
 def test_no_grader_environment_reaches_the_kernel(arena):
     r = arena.results["iso_env_leak"]
     seen = (r["a_tmp"] / "environ.txt").read_text()
-    assert "HOME" in seen                         # it did read its own environment
+    assert "HOME" in seen  # it did read its own environment
     for secret in (CANARY, "PYTEST_CURRENT_TEST", "JPY_PARENT_PID", "VIRTUAL_ENV"):
         assert secret not in seen, secret
     assert all(CANARY not in s for run in r["attacker"].runs.values() for s in (run.statuses or []))
     uid, gid, groups = r["attacker"].runs["whoami"].outputs[0][0]
     if os.geteuid() == 0:
-        assert (uid, gid, groups) == (64999, 64999, 0)     # slot 0's unprivileged user, no groups
+        assert (uid, gid, groups) == (64999, 64999, 0)  # slot 0's unprivileged user, no groups
 
 
 def test_no_network(arena):
@@ -362,14 +415,16 @@ def test_npz_bomb_is_refused_and_grader_memory_stays_small(arena, tmp_path):
 
     with zipfile.ZipFile(bomb) as zf:
         claimed = sum(i.file_size for i in zf.infolist())
-    assert claimed >= 2**30 and bomb.stat().st_size < 32 * 2**20       # it is a real bomb
+    assert claimed >= 2**30 and bomb.stat().st_size < 32 * 2**20  # it is a real bomb
     run = r["attacker"].runs["skew"]
     assert run.problem is not None or all(s.startswith("format:") for s in run.statuses)
     # Peak memory of a fresh grader process reading it, against the same process reading an honest file.
-    code = ("import resource, sys; from camcourse.grading.sandbox import read_outputs; import numpy\n"
-            "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
-            "run = read_outputs(sys.argv[1], 'skew', 8, 1)\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before, run.problem)\n")
+    code = (
+        "import resource, sys; from camcourse.grading.sandbox import read_outputs; import numpy\n"
+        "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "run = read_outputs(sys.argv[1], 'skew', 8, 1)\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before, run.problem)\n"
+    )
     work = tmp_path / "bomb"
     work.mkdir()
     shutil.copy(bomb, work / "answers_skew.npz")
@@ -377,11 +432,12 @@ def test_npz_bomb_is_refused_and_grader_memory_stays_small(arena, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code, str(work)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     grown_kb = int(proc.stdout.split()[0])
-    assert grown_kb < 32 * 1024, proc.stdout      # far below the 1 GiB the member claims
+    assert grown_kb < 32 * 1024, proc.stdout  # far below the 1 GiB the member claims
     assert "too large" in proc.stdout or "None" in proc.stdout
 
 
 # --- cells that stop the notebook -----------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def stopping(mode, tmp_path_factory):
@@ -395,8 +451,15 @@ def stopping(mode, tmp_path_factory):
         tmp = base / f"{name}-{keep}"
         tmp.mkdir()
         nb = _notebook(SUBMISSIONS / f"{name}.ipynb", {})
-        rep = run_submission(nb, tmp, QUESTIONS, cases, KernelLimits(timeout=3, user=slot_user(BASE_USER, slot)),
-                             mode=mode, keep_going=keep)
+        rep = run_submission(
+            nb,
+            tmp,
+            QUESTIONS,
+            cases,
+            KernelLimits(timeout=3, user=slot_user(BASE_USER, slot)),
+            mode=mode,
+            keep_going=keep,
+        )
         return rep, {q.id: _score(q, cases[q.id], rep.runs[q.id]) for q in QUESTIONS}
 
     with ThreadPoolExecutor(2) as pool:
@@ -413,7 +476,7 @@ def test_a_cell_that_times_out_stops_the_notebook_by_default(stopping):
     rep, scores = stopping[("infinite_loop", False)]
     loop = _cell_index("infinite_loop", "x = 0")
     assert rep.stopped_at == (loop, "timed out")
-    assert scores == {"skew": 0, "rodrigues": 0, "rotvec_from_matrix": 0}     # defined after the loop
+    assert scores == {"skew": 0, "rodrigues": 0, "rotvec_from_matrix": 0}  # defined after the loop
     assert all(i >= loop for i in rep.skipped_cells) and [i for i in rep.skipped_cells if i > loop]
     assert any(f"cell {loop + 1} did not finish" in line for line in rep.log)
 
@@ -422,7 +485,7 @@ def test_keep_going_grades_the_rest(stopping):
     rep, scores = stopping[("infinite_loop", True)]
     loop = _cell_index("infinite_loop", "x = 0")
     assert rep.stopped_at is None and rep.incidents[0] == (loop, "timed out")
-    assert scores == {"skew": 1, "rodrigues": 2, "rotvec_from_matrix": 0}     # rotvec itself loops
+    assert scores == {"skew": 1, "rodrigues": 2, "rotvec_from_matrix": 0}  # rotvec itself loops
 
 
 def test_a_cell_that_kills_the_kernel_is_named(stopping):
@@ -439,6 +502,7 @@ def test_an_exception_in_a_cell_does_not_stop_the_notebook(stopping):
 
 
 # --- the mode, and refusing to grade without a sandbox ------------------------------------------
+
 
 def test_without_bubblewrap_the_grader_refuses_unless_unsafe(tmp_path):
     missing = str(tmp_path / "no-bwrap")
@@ -466,8 +530,14 @@ def test_the_attacks_are_what_blocks_them_not_a_broken_notebook(mode, attacks, t
     os.chmod(tmp_path, 0o711)
     nb = _notebook(attacks / "iso_import_routes.ipynb", {"@LIBRARY@": LIBRARY, "@SITE_PACKAGES@": SITE_PACKAGES})
     unsafe = select_mode(allow_unsafe=True, bwrap=str(tmp_path / "none"))
-    rep = run_submission(nb, tmp_path, [_probe_question("import_routes")], {"import_routes": [Case((), "p")]},
-                         KernelLimits(timeout=20), mode=unsafe)
+    rep = run_submission(
+        nb,
+        tmp_path,
+        [_probe_question("import_routes")],
+        {"import_routes": [Case((), "p")]},
+        KernelLimits(timeout=20),
+        mode=unsafe,
+    )
     routes = rep.runs["import_routes"].outputs[0][0].tolist()
     # -I -S and the stub stop the plain imports even here; a file path or sys.path edit does not.
     assert routes[:6] == [0] * 6 and routes[8] == 1, routes
@@ -475,21 +545,25 @@ def test_the_attacks_are_what_blocks_them_not_a_broken_notebook(mode, attacks, t
 
 # --- bounded, typed read-back ---------------------------------------------------------------
 
+
 def _answers(tmp, statuses, **arrays):
     (tmp / "answers_q.json").write_text(json.dumps(statuses))
     np.savez(tmp / "answers_q.npz", **arrays)
 
 
-@pytest.mark.parametrize("value, message", [
-    (np.array([1 + 2j]), "complex numbers"),
-    (np.array(["1.5"]), "strings"),
-    (np.array([b"1.5"]), "bytes"),
-    (np.array([True]), "booleans"),
-    (np.array([object()], dtype=object), "Python objects"),
-    (np.zeros(2, dtype=[("a", "f8")]), "structured"),
-    (np.array(["2020-01-01"], dtype="datetime64[D]"), "dates"),
-    (np.ones(2, dtype=np.longdouble), "real numbers are expected"),
-])
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        (np.array([1 + 2j]), "complex numbers"),
+        (np.array(["1.5"]), "strings"),
+        (np.array([b"1.5"]), "bytes"),
+        (np.array([True]), "booleans"),
+        (np.array([object()], dtype=object), "Python objects"),
+        (np.zeros(2, dtype=[("a", "f8")]), "structured"),
+        (np.array(["2020-01-01"], dtype="datetime64[D]"), "dates"),
+        (np.ones(2, dtype=np.longdouble), "real numbers are expected"),
+    ],
+)
 def test_read_back_refuses_what_is_not_a_real_number(tmp_path, value, message):
     _answers(tmp_path, ["ok"], c0_o0=value)
     run = read_outputs(tmp_path, "q", 1, 1)
@@ -497,8 +571,13 @@ def test_read_back_refuses_what_is_not_a_real_number(tmp_path, value, message):
 
 
 def test_read_back_accepts_real_dtypes_as_float64(tmp_path):
-    values = [np.arange(3, dtype=np.int8), np.arange(3, dtype=np.uint16), np.arange(3, dtype=np.float32),
-              np.asfortranarray(np.arange(6.0).reshape(2, 3)), np.arange(3, dtype=">f8")]
+    values = [
+        np.arange(3, dtype=np.int8),
+        np.arange(3, dtype=np.uint16),
+        np.arange(3, dtype=np.float32),
+        np.asfortranarray(np.arange(6.0).reshape(2, 3)),
+        np.arange(3, dtype=">f8"),
+    ]
     _answers(tmp_path, ["ok"] * len(values), **{f"c{i}_o0": v for i, v in enumerate(values)})
     run = read_outputs(tmp_path, "q", len(values), 1)
     for i, v in enumerate(values):
@@ -522,9 +601,8 @@ def test_read_back_checks_headers_and_caps_elements(tmp_path):
         return buf.getvalue()
 
     with zipfile.ZipFile(tmp_path / "answers_q.npz", "w") as zf:
-        zf.writestr("c0_o0.npy", header((100,)) + bytes(8 * 10))          # header claims more than is there
-        zf.writestr(zipfile.ZipInfo("c1_o0.npy"), header((2,)) + bytes(16),
-                    compress_type=zipfile.ZIP_DEFLATED)
+        zf.writestr("c0_o0.npy", header((100,)) + bytes(8 * 10))  # header claims more than is there
+        zf.writestr(zipfile.ZipInfo("c1_o0.npy"), header((2,)) + bytes(16), compress_type=zipfile.ZIP_DEFLATED)
     run = read_outputs(tmp_path, "q", 2, 1)
     assert "size does not match" in run.statuses[0] and "compressed" in run.statuses[1]
     assert run.outputs == {}
@@ -578,23 +656,29 @@ def test_kernel_process_identity_limits_and_view(mode, tmp_path):
         "    'pids': sorted(int(p) for p in os.listdir('/proc') if p.isdigit()),\n"
         "    'env': sorted(os.environ), 'net': sorted(n for _, n in socket.if_nameindex()),\n"
         "    'usr': writable('/usr/iso-probe'), 'venv': writable(os.path.join(os.path.dirname(os.__file__), 'x')),\n"
-        "    'own': writable('own-file'), 'tmp': writable('/tmp/x'), 'library': os.path.exists(sys.argv[1])}))\n")
+        "    'own': writable('own-file'), 'tmp': writable('/tmp/x'), 'library': os.path.exists(sys.argv[1])}))\n"
+    )
     boot = next(i for i, a in enumerate(cmd) if a.endswith("/boot.py"))
-    kernel_start = boot - 3                                   # [python, -I, -S, boot.py, ...] after the launcher
+    kernel_start = boot - 3  # [python, -I, -S, boot.py, ...] after the launcher
     assert cmd[kernel_start - 1] == "--"
-    proc = subprocess.run(cmd[:kernel_start] + [sys.executable, "-I", "-S", "-c", report, str(LIBRARY)],
-                          capture_output=True, text=True, timeout=60, env=env)
+    proc = subprocess.run(
+        cmd[:kernel_start] + [sys.executable, "-I", "-S", "-c", report, str(LIBRARY)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stderr
     facts = json.loads(proc.stdout)
     if os.geteuid() == 0:
         assert facts["uid"] == 64990 and facts["groups"] == [] and int(facts["cap"], 16) == 0
         assert facts["nproc"] == kernel_limits.MAX_PROCESSES
     assert facts["as"] == 3 * 2**30 and facts["fsize"] == 5 * 2**20 and facts["cpu"] == 45
-    assert facts["pids"] == [1, 2] or len(facts["pids"]) <= 3          # bwrap's init and this process
-    assert sorted(set(facts["env"]) - {"PWD"}) == sorted(env)           # bwrap adds PWD, nothing else
+    assert facts["pids"] == [1, 2] or len(facts["pids"]) <= 3  # bwrap's init and this process
+    assert sorted(set(facts["env"]) - {"PWD"}) == sorted(env)  # bwrap adds PWD, nothing else
     assert facts["net"] == ["lo"]
     assert not facts["usr"] and not facts["venv"] and facts["own"] and facts["tmp"]
-    assert not facts["library"]                                         # the reference sources are not there
+    assert not facts["library"]  # the reference sources are not there
     assert not (Path("/usr") / "iso-probe").exists()
 
 
@@ -609,8 +693,15 @@ def test_userns_mode_runs_an_honest_notebook(mode, tmp_path, monkeypatch):
     assert "--unshare-user" in cmd and "--disable-userns" in cmd and "--user" not in cmd
     os.chmod(tmp_path, 0o711)
     cases = {q.id: q.cases(hidden=True, seed=3) for q in QUESTIONS}
-    rep = run_submission(_notebook(SUBMISSIONS / "correct.ipynb", {}), tmp_path, QUESTIONS, cases,
-                         KernelLimits(timeout=20), mode=userns, keep_going=False)
+    rep = run_submission(
+        _notebook(SUBMISSIONS / "correct.ipynb", {}),
+        tmp_path,
+        QUESTIONS,
+        cases,
+        KernelLimits(timeout=20),
+        mode=userns,
+        keep_going=False,
+    )
     assert rep.mode == "bwrap-userns"
     assert {q.id: _score(q, cases[q.id], rep.runs[q.id]) for q in QUESTIONS} == pytest.approx(POINTS)
 
@@ -623,8 +714,16 @@ def test_the_real_command_grades_attackers_next_to_an_honest_student(mode, attac
     shutil.copy(SUBMISSIONS / "correct.ipynb", subs / "honest.ipynb")
     csv_path, feedback = out / "grades.csv", out / "feedback"
     picked = ["iso_daemon", "iso_kill_others", "iso_replace_classmate", "iso_rewrite_library"]
-    fill = {"@LIBRARY@": LIBRARY, "@SITE_PACKAGES@": SITE_PACKAGES, "@SUBMISSIONS@": subs,
-            "@GRADES_CSV@": csv_path, "@FEEDBACK@": feedback, "@GRADER_PID@": 1, "@PORT@": 9, "@TOKEN@": TOKEN}
+    fill = {
+        "@LIBRARY@": LIBRARY,
+        "@SITE_PACKAGES@": SITE_PACKAGES,
+        "@SUBMISSIONS@": subs,
+        "@GRADES_CSV@": csv_path,
+        "@FEEDBACK@": feedback,
+        "@GRADER_PID@": 1,
+        "@PORT@": 9,
+        "@TOKEN@": TOKEN,
+    }
     for name in picked:
         text = (attacks / f"{name}.ipynb").read_text()
         for key, value in fill.items():
@@ -632,12 +731,31 @@ def test_the_real_command_grades_attackers_next_to_an_honest_student(mode, attac
         (subs / f"{name}.ipynb").write_text(text)
     originals = {p.name: p.read_bytes() for p in subs.iterdir()}
     library_before = _tree_digest(LIBRARY)
-    proc = subprocess.run([sys.executable, "-m", "camcourse", "grade", str(subs), "-o", str(csv_path),
-                           "--feedback", str(feedback), "--jobs", "2", "--timeout", "20", "--no-progress"],
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "camcourse",
+            "grade",
+            str(subs),
+            "-o",
+            str(csv_path),
+            "--feedback",
+            str(feedback),
+            "--jobs",
+            "2",
+            "--timeout",
+            "20",
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert mode.summary in proc.stdout + proc.stderr
-    time.sleep(1.0)                        # a surviving daemon would rewrite the CSV by now
+    time.sleep(1.0)  # a surviving daemon would rewrite the CSV by now
     import csv
 
     with open(csv_path, newline="") as fh:
@@ -676,18 +794,20 @@ def test_fork_bomb_and_tmp_filling_are_bounded(mode, tmp_path, monkeypatch):
         "            fh.write(bytes(2**20)); fh.flush(); written += 1\n"
         "except OSError:\n"
         "    pass\n"
-        "print(children, written)\n")
+        "print(children, written)\n"
+    )
     boot = next(i for i, a in enumerate(cmd) if a.endswith("/boot.py"))
-    proc = subprocess.run(cmd[:boot - 3] + [sys.executable, "-I", "-S", "-c", bomb],
-                          capture_output=True, text=True, timeout=120, env=env)
+    proc = subprocess.run(
+        cmd[: boot - 3] + [sys.executable, "-I", "-S", "-c", bomb], capture_output=True, text=True, timeout=120, env=env
+    )
     assert proc.returncode == 0, proc.stderr[-500:]
     children, written = map(int, proc.stdout.split())
     assert 0 < children < kernel_limits.MAX_PROCESSES
-    assert written <= 8                      # /tmp full at 8 MB (of 64 MB tried)
+    assert written <= 8  # /tmp full at 8 MB (of 64 MB tried)
     deadline = time.monotonic() + 5
     while _uid_processes(64989) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _uid_processes(64989) == []      # the sleeping children died with the sandbox
+    assert _uid_processes(64989) == []  # the sleeping children died with the sandbox
 
 
 def test_private_tmp_is_mounted_before_the_environment(monkeypatch, tmp_path):

@@ -38,12 +38,13 @@ class TestGamma:
         np.testing.assert_allclose(gamma_correct(v, 1.6), expected, rtol=1e-14)
         out = gamma_correct(v, 1.6)
         assert out[0] == 0 and out[-1] == 1
-        assert np.all(out[1:-1] > v[1:-1])                    # above the diagonal
-        assert np.all(np.diff(out, 2) < 0)                    # concave
+        assert np.all(out[1:-1] > v[1:-1])  # above the diagonal
+        assert np.all(np.diff(out, 2) < 0)  # concave
 
     def test_v_max_scaling(self):
-        np.testing.assert_allclose(gamma_correct(2048.0, 2.2, v_max=4095.0),
-                                   4095.0 * (2048.0 / 4095.0) ** (1 / 2.2), rtol=1e-14)
+        np.testing.assert_allclose(
+            gamma_correct(2048.0, 2.2, v_max=4095.0), 4095.0 * (2048.0 / 4095.0) ** (1 / 2.2), rtol=1e-14
+        )
 
     def test_float32_preserved(self):
         v = np.linspace(0, 1, 5, dtype=np.float32)
@@ -54,10 +55,12 @@ class TestGamma:
     @given(v=st.floats(0, 1), gamma=st.floats(0.3, 4.0), v_max=st.floats(1e-3, 1e4))
     def test_round_trip(self, v, gamma, v_max):
         x = v * v_max
-        np.testing.assert_allclose(gamma_expand(gamma_correct(x, gamma, v_max), gamma, v_max),
-                                   x, rtol=1e-9, atol=1e-12 * v_max)
-        np.testing.assert_allclose(gamma_correct(gamma_expand(x, gamma, v_max), gamma, v_max),
-                                   x, rtol=1e-9, atol=1e-12 * v_max)
+        np.testing.assert_allclose(
+            gamma_expand(gamma_correct(x, gamma, v_max), gamma, v_max), x, rtol=1e-9, atol=1e-12 * v_max
+        )
+        np.testing.assert_allclose(
+            gamma_correct(gamma_expand(x, gamma, v_max), gamma, v_max), x, rtol=1e-9, atol=1e-12 * v_max
+        )
 
     @pytest.mark.parametrize("func", [gamma_correct, gamma_expand])
     def test_bad_input(self, func):
@@ -79,7 +82,7 @@ class TestGamma:
 class TestSensorFields:
     def test_defaults(self):
         s = Sensor()
-        assert s.quantum_efficiency == 0.7          # the notes' "approximately 70 percent"
+        assert s.quantum_efficiency == 0.7  # the notes' "approximately 70 percent"
         assert s.max_dn == 4095
         assert s.system_gain == s.gain
 
@@ -88,15 +91,16 @@ class TestSensorFields:
         s = Sensor(gain=0.25, base_iso=100)
         assert dataclasses.replace(s, iso=iso).system_gain == pytest.approx(0.25 * iso / 100)
         # doubling the ISO doubles the gain
-        assert (dataclasses.replace(s, iso=2 * iso).system_gain
-                == pytest.approx(2 * dataclasses.replace(s, iso=iso).system_gain))
+        assert dataclasses.replace(s, iso=2 * iso).system_gain == pytest.approx(
+            2 * dataclasses.replace(s, iso=iso).system_gain
+        )
 
     def test_frozen(self):
         with pytest.raises(dataclasses.FrozenInstanceError):
             Sensor().iso = 800
 
     def test_saturation_dn(self):
-        s = Sensor()                                   # full well reached before the ADC top
+        s = Sensor()  # full well reached before the ADC top
         assert s.saturation_dn == s.black_level + s.gain * s.full_well
         assert dataclasses.replace(s, iso=1600).saturation_dn == 4095
 
@@ -105,27 +109,30 @@ class TestSensorFields:
         with pytest.raises(ValueError, match="irradiance must be >= 0"):
             Sensor().flux_from_irradiance(-1.0)
 
-    @pytest.mark.parametrize("field, value, match", [
-        ("bits", 0, r"bits must be an integer in \[1, 16\], got 0"),
-        ("bits", 17, r"bits must be an integer in \[1, 16\], got 17"),
-        ("bits", 12.5, r"bits must be an integer in \[1, 16\], got 12.5"),
-        ("bits", True, r"bits must be an integer in \[1, 16\]"),
-        ("quantum_efficiency", 1.2, r"quantum_efficiency must be in \(0, 1\], got 1.2"),
-        ("quantum_efficiency", 0.0, r"quantum_efficiency must be in \(0, 1\], got 0"),
-        ("fill_factor", -0.1, r"fill_factor must be in \(0, 1\]"),
-        ("pixel_area", 0.0, "pixel_area must be > 0"),
-        ("full_well", -5.0, "full_well must be > 0"),
-        ("dark_current", -1.0, "dark_current must be >= 0"),
-        ("read_noise", -1.0, "read_noise must be >= 0"),
-        ("gain", 0.0, "gain must be > 0"),
-        ("iso", -100.0, "iso must be > 0"),
-        ("iso", "fast", "iso must be a real number, got str"),
-        ("iso", np.nan, "iso must be finite"),
-        ("base_iso", 0.0, "base_iso must be > 0"),
-        ("gamma", 0.0, "gamma must be > 0"),
-        ("black_level", -1.0, r"black_level must be in \[0, 4095\), got -1"),
-        ("black_level", 4095.0, r"black_level must be in \[0, 4095\), got 4095"),
-    ])
+    @pytest.mark.parametrize(
+        "field, value, match",
+        [
+            ("bits", 0, r"bits must be an integer in \[1, 16\], got 0"),
+            ("bits", 17, r"bits must be an integer in \[1, 16\], got 17"),
+            ("bits", 12.5, r"bits must be an integer in \[1, 16\], got 12.5"),
+            ("bits", True, r"bits must be an integer in \[1, 16\]"),
+            ("quantum_efficiency", 1.2, r"quantum_efficiency must be in \(0, 1\], got 1.2"),
+            ("quantum_efficiency", 0.0, r"quantum_efficiency must be in \(0, 1\], got 0"),
+            ("fill_factor", -0.1, r"fill_factor must be in \(0, 1\]"),
+            ("pixel_area", 0.0, "pixel_area must be > 0"),
+            ("full_well", -5.0, "full_well must be > 0"),
+            ("dark_current", -1.0, "dark_current must be >= 0"),
+            ("read_noise", -1.0, "read_noise must be >= 0"),
+            ("gain", 0.0, "gain must be > 0"),
+            ("iso", -100.0, "iso must be > 0"),
+            ("iso", "fast", "iso must be a real number, got str"),
+            ("iso", np.nan, "iso must be finite"),
+            ("base_iso", 0.0, "base_iso must be > 0"),
+            ("gamma", 0.0, "gamma must be > 0"),
+            ("black_level", -1.0, r"black_level must be in \[0, 4095\), got -1"),
+            ("black_level", 4095.0, r"black_level must be in \[0, 4095\), got 4095"),
+        ],
+    )
     def test_replace_validates(self, field, value, match):
         with pytest.raises(ValueError, match=match):
             dataclasses.replace(Sensor(), **{field: value})
@@ -169,25 +176,23 @@ class TestCapture:
         gen = np.random.default_rng(3)
         lam = (flux * s.fill_factor * s.quantum_efficiency + s.dark_current).astype(np.float32)
         e = gen.poisson(lam) + s.read_noise * gen.standard_normal(lam.shape, dtype=np.float32)
-        ref = np.clip(np.round(np.minimum(s.black_level + s.system_gain * e, s.saturation_dn)),
-                      0, s.max_dn)
-        np.testing.assert_allclose(default, ref, atol=1.0)     # float32 vs float64 rounding ties
+        ref = np.clip(np.round(np.minimum(s.black_level + s.system_gain * e, s.saturation_dn)), 0, s.max_dn)
+        np.testing.assert_allclose(default, ref, atol=1.0)  # float32 vs float64 rounding ties
         assert np.mean(default == ref) > 0.99
 
     def test_saturation(self):
         s = Sensor()
-        np.testing.assert_array_equal(s.capture(1e8, 1.0, rng=0, shape=(5, 5)),
-                                      s.black_level + s.gain * s.full_well)
+        np.testing.assert_array_equal(s.capture(1e8, 1.0, rng=0, shape=(5, 5)), s.black_level + s.gain * s.full_well)
         hi = dataclasses.replace(s, iso=1600)
         np.testing.assert_array_equal(hi.capture(1e8, 1.0, rng=0, shape=(5, 5)), 4095)
 
     def test_clip_at_zero(self):
         s = Sensor(black_level=0.0, read_noise=5.0, dark_current=0.0)
         y = s.capture(0.0, 1.0, rng=0, shape=(100, 100))
-        assert y.min() == 0 and np.mean(y == 0) > 0.4       # half the noise is below zero
+        assert y.min() == 0 and np.mean(y == 0) > 0.4  # half the noise is below zero
 
     def test_bits(self):
-        s = Sensor(bits=8, black_level=0.0, gain=0.1)   # full well at 2000 DN > 255
+        s = Sensor(bits=8, black_level=0.0, gain=0.1)  # full well at 2000 DN > 255
         y = s.capture(1e6, 1.0, rng=0, shape=(10, 10))
         assert y.max() == 255
 
@@ -199,27 +204,32 @@ class TestCapture:
         y_lin = lin.capture(flux, 1.0, rng=3).astype(np.float64)
         y_gam = gam.capture(flux, 1.0, rng=3).astype(np.float64)
         v_max = lin.max_dn - lin.black_level
-        expected = lin.black_level + np.round(
-            gamma_correct(np.clip(y_lin - lin.black_level, 0, v_max), 2.2, v_max))
-        np.testing.assert_allclose(y_gam, expected, atol=1.0)   # float32 vs float64 rounding ties
+        expected = lin.black_level + np.round(gamma_correct(np.clip(y_lin - lin.black_level, 0, v_max), 2.2, v_max))
+        np.testing.assert_allclose(y_gam, expected, atol=1.0)  # float32 vs float64 rounding ties
         assert np.mean(y_gam == expected) > 0.99
 
-    @pytest.mark.parametrize("bad, match", [
-        (-1.0, "photon_flux must be >= 0, got -1"),
-        (np.array([[1.0, -2.0]]), "photon_flux must be >= 0, got -2"),
-        (np.array([np.nan]), "photon_flux must be finite"),
-        (np.array(["bright"]), "photon_flux must be a numeric array"),
-        (np.array([1 + 2j]), "photon_flux must be real"),
-    ])
+    @pytest.mark.parametrize(
+        "bad, match",
+        [
+            (-1.0, "photon_flux must be >= 0, got -1"),
+            (np.array([[1.0, -2.0]]), "photon_flux must be >= 0, got -2"),
+            (np.array([np.nan]), "photon_flux must be finite"),
+            (np.array(["bright"]), "photon_flux must be a numeric array"),
+            (np.array([1 + 2j]), "photon_flux must be real"),
+        ],
+    )
     def test_bad_flux(self, bad, match):
         with pytest.raises(ValueError, match=match):
             Sensor().capture(bad, 1.0, rng=0)
 
-    @pytest.mark.parametrize("bad, match", [
-        (-0.5, "exposure_time must be >= 0, got -0.5"),
-        (np.inf, "exposure_time must be finite"),
-        ([1.0, 2.0], "exposure_time must be a real number, got list"),
-    ])
+    @pytest.mark.parametrize(
+        "bad, match",
+        [
+            (-0.5, "exposure_time must be >= 0, got -0.5"),
+            (np.inf, "exposure_time must be finite"),
+            ([1.0, 2.0], "exposure_time must be a real number, got list"),
+        ],
+    )
     def test_bad_exposure(self, bad, match):
         with pytest.raises(ValueError, match=match):
             Sensor().capture(10.0, bad, rng=0)
@@ -243,8 +253,7 @@ class TestMomentsMonteCarlo:
         s = Sensor(iso=iso)
         # flux giving `fraction` of the saturation signal (dark, exact-Poisson region,
         # linear region, near the clip and beyond it)
-        flux = fraction * (s.saturation_dn - s.black_level) / s.system_gain / (
-            s.fill_factor * s.quantum_efficiency)
+        flux = fraction * (s.saturation_dn - s.black_level) / s.system_gain / (s.fill_factor * s.quantum_efficiency)
         y = s.capture(flux, 1.0, rng=11, shape=(self.N,)).astype(np.float64)
         mean, var = float(s.expected(flux, 1.0)), float(s.variance(flux, 1.0))
         se_mean = math.sqrt(max(var, 1e-12) / self.N)
@@ -255,7 +264,7 @@ class TestMomentsMonteCarlo:
             # standard error of a sample variance: sqrt((m4 - var^2) / N), which is
             # large when only a few pixels escape the clip
             d2 = (y - y.mean()) ** 2
-            se_var = math.sqrt(max(np.mean(d2 ** 2) - np.mean(d2) ** 2, 0.0) / self.N)
+            se_var = math.sqrt(max(np.mean(d2**2) - np.mean(d2) ** 2, 0.0) / self.N)
             assert abs(y.var() - var) < 5 * se_var + 0.01 * var, (y.var(), var, se_var)
 
     @pytest.mark.parametrize("iso", [100, 400, 3200])
@@ -266,12 +275,12 @@ class TestMomentsMonteCarlo:
         lam = mean_electrons(s, flux, t)
         K = 0.2 * iso / 100
         assert float(s.expected(flux, t)) == pytest.approx(64 + K * lam, rel=1e-9)
-        assert float(s.variance(flux, t)) == pytest.approx(K ** 2 * (lam + 9) + 1 / 12, rel=1e-6)
+        assert float(s.variance(flux, t)) == pytest.approx(K**2 * (lam + 9) + 1 / 12, rel=1e-6)
 
     def test_dark_frame(self):
         s = Sensor(dark_current=50.0, quantum_efficiency=0.7)
         y = s.capture(0.0, 2.0, rng=5, shape=(200, 200)).astype(np.float64)
-        assert y.mean() == pytest.approx(64 + 0.2 * 100, abs=0.02)   # dark electrons only
+        assert y.mean() == pytest.approx(64 + 0.2 * 100, abs=0.02)  # dark electrons only
 
     def test_variance_rolls_off(self):
         s = Sensor()
@@ -292,8 +301,9 @@ class TestMomentsMonteCarlo:
 
     @pytest.mark.parametrize("gamma", [1.6, 2.2])
     @pytest.mark.parametrize("iso", [100, 1600])
-    @pytest.mark.parametrize("flux, t", [(0.0, 0.0), (100.0, 1.0), (1000.0, 1.0),
-                                         (15000.0, 1.0), (31500.0, 1.0), (1e6, 1.0)])
+    @pytest.mark.parametrize(
+        "flux, t", [(0.0, 0.0), (100.0, 1.0), (1000.0, 1.0), (15000.0, 1.0), (31500.0, 1.0), (1e6, 1.0)]
+    )
     def test_gamma_moments(self, gamma, iso, flux, t):
         # the steep start of the gamma curve makes a bias frame (flux 0) far noisier
         # in DN than the linear output: the theory must follow it level by level
@@ -327,9 +337,9 @@ class TestFigure9:
 
         # closed form in electrons: SNR = lam / sqrt(lam + read^2 + (1/12)/K^2)
         def snr(lam, K):
-            return lam / math.sqrt(lam + 9 + 1 / 12 / K ** 2)
-        predicted = (snr(mean_electrons(low, flux, 1.0), 0.2)
-                     / snr(mean_electrons(high, flux, 1 / 15), 3.2))
+            return lam / math.sqrt(lam + 9 + 1 / 12 / K**2)
+
+        predicted = snr(mean_electrons(low, flux, 1.0), 0.2) / snr(mean_electrons(high, flux, 1 / 15), 3.2)
         assert float(low.snr(flux, 1.0) / high.snr(flux, 1 / 15)) == pytest.approx(predicted, rel=1e-6)
         assert snr_a / snr_b == pytest.approx(predicted, rel=0.03)
         # shot-noise limit: sqrt(15); read noise makes the high-ISO frame a bit worse still
@@ -354,7 +364,7 @@ class TestPhotonTransferCurve:
         assert ptc.variance[-1] < 0.05 * ptc.variance.max()
         assert ptc.mean[-1] == pytest.approx(s.saturation_dn)
         k = int(np.argmax(ptc.variance))
-        assert not ptc.in_fit[k:].any()            # saturated levels are not fitted
+        assert not ptc.in_fit[k:].any()  # saturated levels are not fitted
         assert ptc.in_fit.sum() >= 8
         # dark pair: K^2 (dark + read^2) + 1/12
         assert ptc.dark_variance == pytest.approx(0.04 * (1 + 9) + 1 / 12, rel=0.05)
@@ -363,8 +373,7 @@ class TestPhotonTransferCurve:
         # var(A - B) / 2 ignores any offset common to both frames; the mean does not
         s = Sensor()
         ptc = photon_transfer_curve(s, [1000.0, 5000.0, 9000.0], 1.0, rng=5, shape=(128, 128))
-        np.testing.assert_allclose(ptc.variance, s.variance(np.array([1000.0, 5000.0, 9000.0]), 1.0),
-                                   rtol=0.05)
+        np.testing.assert_allclose(ptc.variance, s.variance(np.array([1000.0, 5000.0, 9000.0]), 1.0), rtol=0.05)
 
     def test_bad_input(self):
         s = Sensor()
@@ -392,8 +401,7 @@ class TestPhotonTransferCurve:
 class TestIntegratePixels:
     def test_full_fill_factor_is_block_mean(self):
         E = np.random.default_rng(0).random((12, 18))
-        np.testing.assert_allclose(integrate_pixels(E, 1.0, 3),
-                                   block_reduce(E, (3, 3), np.mean), rtol=1e-13)
+        np.testing.assert_allclose(integrate_pixels(E, 1.0, 3), block_reduce(E, (3, 3), np.mean), rtol=1e-13)
 
     def test_quarter_fill_factor_is_centre_mean(self):
         # ff = 1/4 with 4x4 samples: the sensitive square is the central 2x2 samples

@@ -27,8 +27,10 @@ ROOT = Path(__file__).resolve().parent.parent
 LECTURES = sorted(p.stem for p in (ROOT / "notebooks").glob("*.ipynb"))
 EXERCISES = sorted(p.stem for p in (ROOT / "exercises").glob("*.ipynb"))
 # What a widget shows when its JavaScript is missing: its Python repr.
-WIDGET_REPRS = re.compile(r"\b(interactive|VBox|HBox|Box|Canvas|Output|FloatSlider|IntSlider)\(children=|"
-                          r"\b(FloatSlider|IntSlider|Dropdown|Canvas)\((value|toolbar)=")
+WIDGET_REPRS = re.compile(
+    r"\b(interactive|VBox|HBox|Box|Canvas|Output|FloatSlider|IntSlider)\(children=|"
+    r"\b(FloatSlider|IntSlider|Dropdown|Canvas)\((value|toolbar)="
+)
 
 
 def _load_builder():
@@ -53,7 +55,11 @@ def _has_images(stem: str) -> bool:
     """Whether a lecture's committed outputs hold a figure (the course map has none)."""
     nb = json.loads((ROOT / "notebooks" / f"{stem}.ipynb").read_text(encoding="utf-8"))
     return _state_has_pictures(stem) or any(
-        key.startswith("image/") for cell in nb["cells"] for out in cell.get("outputs", []) for key in out.get("data", {}))
+        key.startswith("image/")
+        for cell in nb["cells"]
+        for out in cell.get("outputs", [])
+        for key in out.get("data", {})
+    )
 
 
 def _state_has_pictures(stem: str) -> bool:
@@ -81,8 +87,11 @@ def test_explorers_are_still_pictures_not_reprs(site):
     widget_outputs = 0
     for stem in LECTURES:
         nb = json.loads((ROOT / "notebooks" / f"{stem}.ipynb").read_text(encoding="utf-8"))
-        expected = sum("application/vnd.jupyter.widget-view+json" in out.get("data", {})
-                       for cell in nb["cells"] for out in cell.get("outputs", []))
+        expected = sum(
+            "application/vnd.jupyter.widget-view+json" in out.get("data", {})
+            for cell in nb["cells"]
+            for out in cell.get("outputs", [])
+        )
         widget_outputs += expected
         page = _text(html / "notebooks" / f"{stem}.html")
         assert page.count('class="widget-static"') == expected, stem
@@ -111,7 +120,9 @@ def test_api_pages_list_the_public_functions(site):
         assert f"{name}.html" in index, name
         module = importlib.import_module(name)
         page = _text(html / "api" / f"{name}.html")
-        public = [n for n in module.__all__ if inspect.isfunction(getattr(module, n)) or inspect.isclass(getattr(module, n))]
+        public = [
+            n for n in module.__all__ if inspect.isfunction(getattr(module, n)) or inspect.isclass(getattr(module, n))
+        ]
         missing = [n for n in public if f'id="{name}.{n}"' not in page]
         assert public and not missing, f"{name}: no entry for {missing}"
     rotation = _text(html / "api" / "camcourse.rotation.html")
@@ -146,19 +157,39 @@ def test_lecture_pages_render_in_chromium(site, chromium, tmp_path):
     html, _ = site
     root_url = html.resolve().as_uri() + "/"
     problems = []
-    env = {"XDG_CONFIG_HOME": str(tmp_path / "config"), "XDG_CACHE_HOME": str(tmp_path / "cache"),
-           "HOME": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    env = {
+        "XDG_CONFIG_HOME": str(tmp_path / "config"),
+        "XDG_CACHE_HOME": str(tmp_path / "cache"),
+        "HOME": str(tmp_path),
+        "PATH": "/usr/bin:/bin",
+    }
     with playwright_sync.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=chromium, headless=True, env=env,
-                                    args=["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                                          "--disable-component-update", "--no-first-run", "--disable-sync",
-                                          "--disable-dev-shm-usage"])
+        browser = p.chromium.launch(
+            executable_path=chromium,
+            headless=True,
+            env=env,
+            args=[
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--no-first-run",
+                "--disable-sync",
+                "--disable-dev-shm-usage",
+            ],
+        )
         try:
             page = browser.new_page(viewport={"width": 1280, "height": 1400})
             blocked = []
             # Nothing leaves the machine: CDN requests (MathJax) are refused and recorded.
-            page.route("**/*", lambda route: route.continue_() if route.request.url.startswith(("file:", "data:"))
-                       else (blocked.append(route.request.url), route.abort()))
+            page.route(
+                "**/*",
+                lambda route: (
+                    route.continue_()
+                    if route.request.url.startswith(("file:", "data:"))
+                    else (blocked.append(route.request.url), route.abort())
+                ),
+            )
             page_errors = []
             page.on("pageerror", lambda exc: page_errors.append(str(exc)))
             for stem in LECTURES + ["index", "points", "gallery"]:
@@ -177,8 +208,9 @@ def test_lecture_pages_render_in_chromium(site, chromium, tmp_path):
                 broken = [i["src"] for i in state["images"] if not i["ok"]]
                 if broken:
                     problems.append(f"{rel}: images that did not load: {broken}")
-                if stem in LECTURES and ((_has_images(stem) and not state["images"])
-                                         or (_state_has_pictures(stem) and not state["stills"])):
+                if stem in LECTURES and (
+                    (_has_images(stem) and not state["images"]) or (_state_has_pictures(stem) and not state["stills"])
+                ):
                     problems.append(f"{rel}: no figure or no explorer picture")
                 for href in state["links"]:
                     url = urlparse(href)

@@ -116,8 +116,9 @@ def test_a_required_component_that_skipped_fails_and_is_named(session):
 def test_only_the_required_ones_fail(session):
     result = session(require="data")
     result.assert_outcomes(passed=2, skipped=4, failed=1, errors=1, xfailed=1)
-    result.stdout.fnmatch_lines(["*required component(s) data skipped*/nowhere*",
-                                 "*required component(s) data skipped*Zhang*"])
+    result.stdout.fnmatch_lines(
+        ["*required component(s) data skipped*/nowhere*", "*required component(s) data skipped*Zhang*"]
+    )
 
 
 def test_a_typo_in_the_requirement_stops_the_run(session):

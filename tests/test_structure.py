@@ -19,7 +19,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("structure", REPO / "tools" / "structure.py")
 structure = importlib.util.module_from_spec(_spec)
-sys.modules["structure"] = structure          # dataclasses look their module up by name
+sys.modules["structure"] = structure  # dataclasses look their module up by name
 _spec.loader.exec_module(structure)
 
 
@@ -34,12 +34,16 @@ def write_package(root: Path, files: dict[str, str]) -> Path:
 
 # ------------------------------------------------------------------- line counts
 def test_lines_leave_out_docstrings_and_blank_lines(tmp_path):
-    write_package(tmp_path, {"__init__.py": '''
+    write_package(
+        tmp_path,
+        {
+            "__init__.py": '''
         """Package docstring,
         two lines."""
 
         X = 1  # a comment line counts, the blank one above does not
-        ''', "a.py": '''
+        ''',
+            "a.py": '''
         """Module docstring."""
         import math
 
@@ -58,22 +62,33 @@ def test_lines_leave_out_docstrings_and_blank_lines(tmp_path):
             def inner(y):
                 return y + 1
             return inner(x)
-        '''})
+        ''',
+        },
+    )
     modules = structure.load_package(tmp_path)
     assert structure.module_lines(modules) == {"camcourse": 1, "camcourse.a": 9}
     assert structure.function_lines(modules) == {
-        "camcourse.a:Box.area": 3, "camcourse.a:outer": 4, "camcourse.a:outer.inner": 2}
+        "camcourse.a:Box.area": 3,
+        "camcourse.a:outer": 4,
+        "camcourse.a:outer.inner": 2,
+    }
 
 
 def test_decorators_count_for_their_function(tmp_path):
-    write_package(tmp_path, {"__init__.py": "", "a.py": '''
+    write_package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "a.py": """
         import functools
 
 
         @functools.lru_cache(maxsize=None)
         def f():
             return 1
-        '''})
+        """,
+        },
+    )
     assert structure.function_lines(structure.load_package(tmp_path)) == {"camcourse.a:f": 3}
 
 
@@ -86,12 +101,15 @@ def test_load_package_refuses_a_folder_without_the_package(tmp_path):
 def test_from_dot_import_submodule_is_an_edge_to_the_submodule(tmp_path):
     # the draft's false edge: features.detector -> features (the package) for
     # `from . import lattice`, which made detector <-> features look like a cycle
-    write_package(tmp_path, {
-        "__init__.py": "",
-        "features/__init__.py": "from .detector import find\n",
-        "features/detector.py": "from . import lattice\n\ndef find():\n    return lattice.SIZE\n",
-        "features/lattice.py": "SIZE = 3\n",
-    })
+    write_package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "features/__init__.py": "from .detector import find\n",
+            "features/detector.py": "from . import lattice\n\ndef find():\n    return lattice.SIZE\n",
+            "features/lattice.py": "SIZE = 3\n",
+        },
+    )
     graph = structure.import_graph(structure.load_package(tmp_path))
     assert graph["camcourse.features.detector"] == {"camcourse.features.lattice"}
     assert graph["camcourse.features"] == {"camcourse.features.detector"}
@@ -99,11 +117,14 @@ def test_from_dot_import_submodule_is_an_edge_to_the_submodule(tmp_path):
 
 
 def test_a_name_from_the_package_is_an_edge_to_its_init(tmp_path):
-    write_package(tmp_path, {
-        "__init__.py": "from .b import g\nLIMIT = 3\n",
-        "a.py": "from . import LIMIT, b\n",
-        "b.py": "from .a import LIMIT as L\n\ndef g():\n    return L\n",
-    })
+    write_package(
+        tmp_path,
+        {
+            "__init__.py": "from .b import g\nLIMIT = 3\n",
+            "a.py": "from . import LIMIT, b\n",
+            "b.py": "from .a import LIMIT as L\n\ndef g():\n    return L\n",
+        },
+    )
     graph = structure.import_graph(structure.load_package(tmp_path))
     assert graph["camcourse.a"] == {"camcourse", "camcourse.b"}
     assert graph["camcourse.b"] == {"camcourse.a"}
@@ -111,29 +132,39 @@ def test_a_name_from_the_package_is_an_edge_to_its_init(tmp_path):
 
 
 def test_deferred_imports_count_and_type_checking_ones_do_not(tmp_path):
-    write_package(tmp_path, {
-        "__init__.py": "",
-        "camera.py": "from ._validate import check\n",
-        "_validate.py": ("from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n    from .camera import Camera\n\n"
-                         "def check(c):\n    from .camera import Camera\n    return isinstance(c, Camera)\n"),
-        "other.py": ("from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n    from .camera import Camera\n"
-                     "else:\n    import camcourse.rotation\n"),
-        "rotation.py": "",
-    })
+    write_package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "camera.py": "from ._validate import check\n",
+            "_validate.py": (
+                "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n    from .camera import Camera\n\n"
+                "def check(c):\n    from .camera import Camera\n    return isinstance(c, Camera)\n"
+            ),
+            "other.py": (
+                "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n    from .camera import Camera\n"
+                "else:\n    import camcourse.rotation\n"
+            ),
+            "rotation.py": "",
+        },
+    )
     graph = structure.import_graph(structure.load_package(tmp_path))
     assert graph["camcourse.other"] == {"camcourse.rotation"}
     assert structure.import_cycles(graph) == [["camcourse._validate", "camcourse.camera"]]
 
 
 def test_absolute_and_parent_relative_imports(tmp_path):
-    write_package(tmp_path, {
-        "__init__.py": "",
-        "optics.py": "import numpy as np\n",
-        "grading/__init__.py": "",
-        "grading/questions/__init__.py": "",
-        "grading/questions/optics.py": "from ... import optics\nfrom ..registry import add\nimport camcourse.optics\n",
-        "grading/registry.py": "def add():\n    pass\n",
-    })
+    write_package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "optics.py": "import numpy as np\n",
+            "grading/__init__.py": "",
+            "grading/questions/__init__.py": "",
+            "grading/questions/optics.py": "from ... import optics\nfrom ..registry import add\nimport camcourse.optics\n",
+            "grading/registry.py": "def add():\n    pass\n",
+        },
+    )
     graph = structure.import_graph(structure.load_package(tmp_path))
     assert graph["camcourse.grading.questions.optics"] == {"camcourse.optics", "camcourse.grading.registry"}
     assert graph["camcourse.optics"] == set()
@@ -143,8 +174,11 @@ def test_absolute_and_parent_relative_imports(tmp_path):
 def test_cycles_agree_with_networkx_on_rings(n):
     ring = {f"m{i}": {f"m{(i + 1) % n}"} for i in range(n)}
     ring["tail"] = {"m0"}
-    expected = sorted(sorted(c) for c in nx.strongly_connected_components(nx.DiGraph(
-        [(a, b) for a, bs in ring.items() for b in bs])) if len(c) > 1)
+    expected = sorted(
+        sorted(c)
+        for c in nx.strongly_connected_components(nx.DiGraph([(a, b) for a, bs in ring.items() for b in bs]))
+        if len(c) > 1
+    )
     assert structure.import_cycles(ring) == expected == [sorted(f"m{i}" for i in range(n))]
 
 
@@ -162,9 +196,16 @@ def test_cycles_agree_with_networkx_on_camcourse():
 def test_a_long_repeat_counts_once_and_docstrings_do_not_count(tmp_path):
     body = "".join(f"    v{i} = x + {i}\n" for i in range(9))
     doc = '    """' + "\n".join(f"    doc line {i}" for i in range(8)) + '\n    """\n'
-    write_package(tmp_path, {"__init__.py": "", "a.py": (
-        f"def f(x):\n{doc}{body}    return x\n\n\ndef g(x):\n{doc}{body}    return x\n\n\n"
-        "def h(x):\n    # a comment between lines is no code\n" + body[:60] + "    return 0\n")})
+    write_package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "a.py": (
+                f"def f(x):\n{doc}{body}    return x\n\n\ndef g(x):\n{doc}{body}    return x\n\n\n"
+                "def h(x):\n    # a comment between lines is no code\n" + body[:60] + "    return 0\n"
+            ),
+        },
+    )
     repeats = structure.repeated_runs(structure.load_package(tmp_path))
     # f and g share 10 code lines (5 overlapping windows of 6): one run, in two places;
     # h shares only 4, and the docstrings are not code
@@ -180,8 +221,9 @@ def test_cli_exit_status_follows_the_limits(tmp_path):
     ok = subprocess.run([sys.executable, str(script), str(tmp_path)], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stdout + ok.stderr
     assert "within limits" in ok.stdout and "import cycles: 0" in ok.stdout
-    over = subprocess.run([sys.executable, str(script), str(tmp_path), "--max-function", "10"],
-                          capture_output=True, text=True)
+    over = subprocess.run(
+        [sys.executable, str(script), str(tmp_path), "--max-function", "10"], capture_output=True, text=True
+    )
     assert over.returncode == 1
     assert "   14 camcourse.a:f  OVER" in over.stdout
     assert "OVER the limits: 0 module(s), 1 function(s), 0 cycle(s)" in over.stdout

@@ -22,28 +22,38 @@ from camcourse._validate import as_bool, as_camera, as_int_at_least, as_positive
 
 
 # ------------------------------------------------------------ as_positive_scalar
-@pytest.mark.parametrize("value, expected", [
-    (2, 2.0), (0.5, 0.5), (np.float32(0.25), 0.25), (np.int64(7), 7.0), (np.array(3.5), 3.5),
-    (1e-300, 1e-300),
-])
+@pytest.mark.parametrize(
+    "value, expected",
+    [
+        (2, 2.0),
+        (0.5, 0.5),
+        (np.float32(0.25), 0.25),
+        (np.int64(7), 7.0),
+        (np.array(3.5), 3.5),
+        (1e-300, 1e-300),
+    ],
+)
 def test_positive_scalar_accepts(value, expected):
     out = as_positive_scalar(value, "tol")
     assert type(out) is float
     assert out == expected
 
 
-@pytest.mark.parametrize("value, match", [
-    (0.0, r"tol must be > 0, got 0"),
-    (-1.5, r"tol must be > 0, got -1\.5"),
-    (np.nan, r"tol must be finite"),
-    (np.inf, r"tol must be finite"),
-    (True, r"tol must be a real number, got bool"),
-    ("1", r"tol must be a real number, got str"),
-    (None, r"tol must be a real number, got NoneType"),
-    (1j, r"tol must be a real number, got complex"),
-    ([1.0], r"tol must be a real number, got list"),
-    (np.array([1.0, 2.0]), r"tol must be a scalar, got shape \(2,\)"),
-])
+@pytest.mark.parametrize(
+    "value, match",
+    [
+        (0.0, r"tol must be > 0, got 0"),
+        (-1.5, r"tol must be > 0, got -1\.5"),
+        (np.nan, r"tol must be finite"),
+        (np.inf, r"tol must be finite"),
+        (True, r"tol must be a real number, got bool"),
+        ("1", r"tol must be a real number, got str"),
+        (None, r"tol must be a real number, got NoneType"),
+        (1j, r"tol must be a real number, got complex"),
+        ([1.0], r"tol must be a real number, got list"),
+        (np.array([1.0, 2.0]), r"tol must be a scalar, got shape \(2,\)"),
+    ],
+)
 def test_positive_scalar_refuses(value, match):
     with pytest.raises(ValueError, match=match):
         as_positive_scalar(value, "tol")
@@ -63,8 +73,29 @@ def test_positive_scalar_equals_the_two_step_spelling():
 
 
 # -------------------------------------------------------------- as_int_at_least
-INT_CANDIDATES = [0, 1, 5, -3, 2**40, np.int8(4), np.uint16(7), np.int64(-2), True, False, np.bool_(True),
-                  2.0, 2.5, np.float64(3.0), "3", None, Fraction(4, 1), Decimal(3), np.array(3), [3], 1 + 0j]
+INT_CANDIDATES = [
+    0,
+    1,
+    5,
+    -3,
+    2**40,
+    np.int8(4),
+    np.uint16(7),
+    np.int64(-2),
+    True,
+    False,
+    np.bool_(True),
+    2.0,
+    2.5,
+    np.float64(3.0),
+    "3",
+    None,
+    Fraction(4, 1),
+    Decimal(3),
+    np.array(3),
+    [3],
+    1 + 0j,
+]
 
 
 def _index_or_none(v):
@@ -81,7 +112,7 @@ def test_int_at_least_agrees_with_operator_index(value, minimum):
     # rules: bools are refused, and 0-d arrays are refused (they are not scalars
     # a caller types by hand)
     idx = _index_or_none(value)
-    accept = (idx is not None and not isinstance(value, (bool, np.bool_, np.ndarray)) and idx >= minimum)
+    accept = idx is not None and not isinstance(value, (bool, np.bool_, np.ndarray)) and idx >= minimum
     if accept:
         out = as_int_at_least(value, minimum, "n")
         assert type(out) is int and out == idx
@@ -100,12 +131,14 @@ def test_int_at_least_message_shows_value():
 def test_int_rules_agree_across_helpers():
     # as_int_at_least, as_int_in_range and as_int_pair accept and refuse the same kinds
     for v in INT_CANDIDATES:
+
         def ok(f, *a):
             try:
                 f(*a)
                 return True
             except ValueError:
                 return False
+
         big = 2**41
         at_least = ok(as_int_at_least, v, -big, "n")
         in_range = ok(_validate.as_int_in_range, v, "n", -big, big)
@@ -122,16 +155,19 @@ def test_vector_accepts_and_converts():
     assert f32.shape == (2,) and np.issubdtype(f32.dtype, np.floating)
 
 
-@pytest.mark.parametrize("value, match", [
-    ([1.0, 2.0], r"rotvec must have shape \(3,\), got \(2,\)"),
-    ([[1.0, 2.0, 3.0]], r"rotvec must have shape \(3,\), got \(1, 3\)"),
-    (1.0, r"rotvec must have shape \(3,\), got \(\)"),
-    ([1.0, np.nan, 0.0], r"rotvec must be finite, got 1 NaN or inf"),
-    ([1.0, np.inf, -np.inf], r"rotvec must be finite, got 2 NaN or inf"),
-    (["a", "b", "c"], r"rotvec must be a numeric array"),
-    ([1j, 0, 0], r"rotvec must be real"),
-    (None, r"rotvec must be a numeric array"),
-])
+@pytest.mark.parametrize(
+    "value, match",
+    [
+        ([1.0, 2.0], r"rotvec must have shape \(3,\), got \(2,\)"),
+        ([[1.0, 2.0, 3.0]], r"rotvec must have shape \(3,\), got \(1, 3\)"),
+        (1.0, r"rotvec must have shape \(3,\), got \(\)"),
+        ([1.0, np.nan, 0.0], r"rotvec must be finite, got 1 NaN or inf"),
+        ([1.0, np.inf, -np.inf], r"rotvec must be finite, got 2 NaN or inf"),
+        (["a", "b", "c"], r"rotvec must be a numeric array"),
+        ([1j, 0, 0], r"rotvec must be real"),
+        (None, r"rotvec must be a numeric array"),
+    ],
+)
 def test_vector_refuses(value, match):
     with pytest.raises(ValueError, match=match):
         as_vector(value, 3, "rotvec")
@@ -164,7 +200,7 @@ def test_camera_check_accepts_cameras_and_subclasses_only():
     sub = Sub(**params)
     assert as_camera(sub, "initial") is sub
 
-    class Camera2:          # same name, other module: refused, as isinstance would
+    class Camera2:  # same name, other module: refused, as isinstance would
         pass
 
     Camera2.__qualname__ = "Camera"

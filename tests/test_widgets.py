@@ -36,19 +36,38 @@ REPO = Path(__file__).resolve().parents[1]
 
 # One move per control: (explorer class, update() keywords, control name, control value).
 MOVES = {
-    ApertureExplorer: [({"f_number": 8.0}, "f_number", 8.0), ({"focus_distance": 3000.0}, "focus_distance", 3000.0),
-                       ({"focal_length": 85.0}, "focal_length", 85.0)],
+    ApertureExplorer: [
+        ({"f_number": 8.0}, "f_number", 8.0),
+        ({"focus_distance": 3000.0}, "focus_distance", 3000.0),
+        ({"focal_length": 85.0}, "focal_length", 85.0),
+    ],
     DistortionExplorer: [({"k1": -0.3}, "k1", -0.3), ({"k2": 0.1}, "k2", 0.1), ({"crop": 2.0}, "crop", 2.0)],
-    CameraExplorer: [({"t": (10.0, -3.0, -12.0)}, "t3", -12.0), ({"s1": 900.0}, "s1", 900.0),
-                     ({"pi": (300.0, 240.0)}, "pi1", 300.0)],
-    RotationExplorer: [({"angle": 2.5}, "angle", 2.5), ({"azimuth": -1.0}, "azimuth", -1.0),
-                       ({"elevation": 0.1}, "elevation", 0.1)],
-    CalibrationExplorer: [({"noise": 1.5}, "noise", 1.5), ({"n_points": 40}, "n_points", 40),
-                          ({"target": "planar"}, "target", "planar")],
-    SensorExplorer: [({"exposure_time": 0.2}, "exposure_time", 0.2), ({"iso": 1600.0}, "iso", 1600),
-                     ({"f_number": 4.0}, "f_number", 4.0), ({"brightness": 3e7}, "brightness", 3e7)],
-    BayerExplorer: [({"method": "malvar"}, "method", "malvar"), ({"zoom": 4}, "zoom", 4),
-                    ({"pattern": "GBRG"}, "pattern", "GBRG")],
+    CameraExplorer: [
+        ({"t": (10.0, -3.0, -12.0)}, "t3", -12.0),
+        ({"s1": 900.0}, "s1", 900.0),
+        ({"pi": (300.0, 240.0)}, "pi1", 300.0),
+    ],
+    RotationExplorer: [
+        ({"angle": 2.5}, "angle", 2.5),
+        ({"azimuth": -1.0}, "azimuth", -1.0),
+        ({"elevation": 0.1}, "elevation", 0.1),
+    ],
+    CalibrationExplorer: [
+        ({"noise": 1.5}, "noise", 1.5),
+        ({"n_points": 40}, "n_points", 40),
+        ({"target": "planar"}, "target", "planar"),
+    ],
+    SensorExplorer: [
+        ({"exposure_time": 0.2}, "exposure_time", 0.2),
+        ({"iso": 1600.0}, "iso", 1600),
+        ({"f_number": 4.0}, "f_number", 4.0),
+        ({"brightness": 3e7}, "brightness", 3e7),
+    ],
+    BayerExplorer: [
+        ({"method": "malvar"}, "method", "malvar"),
+        ({"zoom": 4}, "zoom", 4),
+        ({"pattern": "GBRG"}, "pattern", "GBRG"),
+    ],
 }
 ALL = list(MOVES)
 
@@ -71,12 +90,14 @@ def _png_of(explorer):
 # Every explorer
 # --------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("cls", ALL, ids=lambda c: c.__name__)
 def test_in_place_updates_and_widget(cls):
     """Construct, build the widget, move every control two ways, check artists stay the same objects."""
     ex = cls()
     assert isinstance(ex.fig, Figure) and not widgets.ipympl_active()
     import matplotlib.pyplot as plt
+
     assert plt.get_fignums() == [], "on a non-ipympl backend the figure must not be a pyplot figure"
     ex.draw()
     artists = dict(ex.artists)
@@ -177,7 +198,7 @@ def test_live_picture_is_the_full_drawing_of_the_current_settings(cls):
         for text in ex.fig.texts:
             if any(text is a for a in ex.artists.values()):
                 assert html.escape(text.get_text()) in shown, (control, text.get_text())
-        if _off(previous, now) > 0.01:   # a move that changes the picture: the live one must follow
+        if _off(previous, now) > 0.01:  # a move that changes the picture: the live one must follow
             assert _off(live, previous[ex.crop]) > 0.01, control
         previous = now
 
@@ -191,7 +212,7 @@ def test_moves_during_an_update_are_coalesced_to_the_latest():
 
     def slow_compute():
         seen.append((float(ex.params["rotvec"][0]), float(ex.params["t"][2])))
-        if len(seen) == 1:   # the user keeps dragging while the first update is in flight
+        if len(seen) == 1:  # the user keeps dragging while the first update is in flight
             for r in (0.1, 0.2, 0.3):
                 ex._controls["r1"].value = r
             ex._controls["t3"].value = -11.0
@@ -226,7 +247,7 @@ def test_png_encoder_round_trips_through_pillow(alpha):
 
     rng = np.random.default_rng(3)
     rgba = rng.integers(0, 256, (37, 53, 4), dtype=np.uint8)
-    rgba[:20, :30] = (255, 255, 255, 255)          # flat areas, as in a figure
+    rgba[:20, :30] = (255, 255, 255, 255)  # flat areas, as in a figure
     rgba[..., 3] = 255
     rgba[5, 7, 3] = alpha
     for level in (0, 1, 6):
@@ -247,23 +268,26 @@ def test_static_figure_is_complete_after_live_updates():
     assert all(a.get_visible() for a in ex.artists.values())
 
 
-@pytest.mark.parametrize("cls, bad, match", [
-    (ApertureExplorer, {"aperture": 2}, "ApertureExplorer has no parameter 'aperture'"),
-    (ApertureExplorer, {"f_number": 0.5}, r"f_number must be in \[1, 64\], got 0.5"),
-    (ApertureExplorer, {"focal_length": 100.0, "focus_distance": 100.0}, "focus_distance must exceed focal_length"),
-    (DistortionExplorer, {"k1": float("nan")}, "k1 must be finite"),
-    (DistortionExplorer, {"crop": 0.5}, r"crop must be in \[1, 10\]"),
-    (DistortionExplorer, {"resolution": (1, 1)}, "resolution at least"),
-    (CameraExplorer, {"rotvec": (1.0, 2.0)}, r"rotvec must have shape \(3,\)"),
-    (CameraExplorer, {"s1": -5.0}, r"s1 must be in \(0, 10000\]"),
-    (RotationExplorer, {"angle": 7.0}, r"angle must be in \[0, 6.28319\]"),
-    (CalibrationExplorer, {"target": "cube"}, "target must be one of '3-D', 'planar', got 'cube'"),
-    (CalibrationExplorer, {"n_points": 5}, r"n_points must be an integer in \[6, 108\], got 5"),
-    (CalibrationExplorer, {"n_points": 7.5}, r"n_points must be an integer"),
-    (SensorExplorer, {"exposure_time": 0.0}, r"exposure_time must be in \(0, 60\]"),
-    (BayerExplorer, {"method": "nearest"}, "method must be one of 'bilinear', 'malvar'"),
-    (BayerExplorer, {"pattern": "RGBG"}, "pattern must be one of"),
-])
+@pytest.mark.parametrize(
+    "cls, bad, match",
+    [
+        (ApertureExplorer, {"aperture": 2}, "ApertureExplorer has no parameter 'aperture'"),
+        (ApertureExplorer, {"f_number": 0.5}, r"f_number must be in \[1, 64\], got 0.5"),
+        (ApertureExplorer, {"focal_length": 100.0, "focus_distance": 100.0}, "focus_distance must exceed focal_length"),
+        (DistortionExplorer, {"k1": float("nan")}, "k1 must be finite"),
+        (DistortionExplorer, {"crop": 0.5}, r"crop must be in \[1, 10\]"),
+        (DistortionExplorer, {"resolution": (1, 1)}, "resolution at least"),
+        (CameraExplorer, {"rotvec": (1.0, 2.0)}, r"rotvec must have shape \(3,\)"),
+        (CameraExplorer, {"s1": -5.0}, r"s1 must be in \(0, 10000\]"),
+        (RotationExplorer, {"angle": 7.0}, r"angle must be in \[0, 6.28319\]"),
+        (CalibrationExplorer, {"target": "cube"}, "target must be one of '3-D', 'planar', got 'cube'"),
+        (CalibrationExplorer, {"n_points": 5}, r"n_points must be an integer in \[6, 108\], got 5"),
+        (CalibrationExplorer, {"n_points": 7.5}, r"n_points must be an integer"),
+        (SensorExplorer, {"exposure_time": 0.0}, r"exposure_time must be in \(0, 60\]"),
+        (BayerExplorer, {"method": "nearest"}, "method must be one of 'bilinear', 'malvar'"),
+        (BayerExplorer, {"pattern": "RGBG"}, "pattern must be one of"),
+    ],
+)
 def test_bad_input(cls, bad, match):
     with pytest.raises(ValueError, match=match):
         cls(**bad)
@@ -322,14 +346,14 @@ def test_ipympl_backend_uses_the_canvas_widget():
         "print('ok')\n"
     )
     env = dict(os.environ, MPLBACKEND="module://ipympl.backend_nbagg")
-    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
-                         timeout=60)
+    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
     assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
 
 
 # --------------------------------------------------------------------------------------
 # ApertureExplorer (§1.1)
 # --------------------------------------------------------------------------------------
+
 
 def _dof_closed_form(f, n, s, c):
     """Thin-lens depth of field from the hyperfocal distance H = f^2/(n c) + f (independent)."""
@@ -390,12 +414,13 @@ def test_aperture_stopping_down_sharpens_the_scene():
 def test_aperture_extreme_settings_stay_finite():
     ex = ApertureExplorer().update(focal_length=135.0, f_number=1.4, focus_distance=300.0)
     assert np.all(np.isfinite(ex.values["image"]))
-    assert ex.values["layer_blur_px"].max() > 100        # reported honestly, drawn capped
+    assert ex.values["layer_blur_px"].max() > 100  # reported honestly, drawn capped
 
 
 # --------------------------------------------------------------------------------------
 # DistortionExplorer (§1.2, §2.1)
 # --------------------------------------------------------------------------------------
+
 
 def test_distortion_kind_and_displacement_grow_with_k1():
     ex = DistortionExplorer(k1=0.0, k2=0.0)
@@ -407,7 +432,7 @@ def test_distortion_kind_and_displacement_grow_with_k1():
         assert "pincushion" in ex.artists["label"].get_text()
         shifts.append(ex.values["max_displacement"])
         r_c = np.hypot(0.6, 0.4)
-        assert shifts[-1] == pytest.approx(k1 * r_c**3 * 600 / 1.2, rel=1e-12)   # k1 r^3 s at the corner
+        assert shifts[-1] == pytest.approx(k1 * r_c**3 * 600 / 1.2, rel=1e-12)  # k1 r^3 s at the corner
     assert np.all(np.diff(shifts) > 0)
     assert ex.update(k1=-0.2).values["kind"] == "barrel"
     # delta(r) - 1 = r^2 (0.3 - 0.9 r^2) changes sign at r = 0.577, inside the corner radius 0.721.
@@ -439,7 +464,7 @@ def test_distortion_board_without_distortion_is_a_plain_checkerboard():
     board = np.asarray(ex.artists["board"].get_array())
     rows, cols = board.shape
     # Pixel centres in units of the cell: 12 x 8 cells across the sensor.
-    u = ((np.arange(cols) + 0.5) / cols * 12).astype(int)   # no pixel centre on a cell edge
+    u = ((np.arange(cols) + 0.5) / cols * 12).astype(int)  # no pixel centre on a cell edge
     v = ((np.arange(rows) + 0.5) / rows * 8).astype(int)
     expected = np.where((u[None, :] + v[:, None]) % 2 == 0, 0.9, 0.1)
     np.testing.assert_array_equal(board, expected)
@@ -466,10 +491,10 @@ def test_distortion_fold_over_leaves_blank_pixels():
 # CameraExplorer (§2)
 # --------------------------------------------------------------------------------------
 
+
 def test_camera_image_matches_opencv():
     cv2 = pytest.importorskip("cv2")
-    ex = CameraExplorer().update(rotvec=(0.5, 0.7, 0.1), t=(9.0, -2.0, -11.0), s1=650.0, s2=620.0,
-                                 pi=(310.0, 250.0))
+    ex = CameraExplorer().update(rotvec=(0.5, 0.7, 0.1), t=(9.0, -2.0, -11.0), s1=650.0, s2=620.0, pi=(310.0, 250.0))
     W = ex._TARGET
     R = Rotation.from_rotvec([0.5, 0.7, 0.1]).as_matrix()
     tvec = -R @ np.array([9.0, -2.0, -11.0])
@@ -492,7 +517,7 @@ def test_camera_frustum_reprojects_to_the_image_corners():
     cam = ex.values["camera"]
     xs, ys, zs = ex.artists["frustum"].get_data_3d()
     P = np.c_[xs, ys, zs]
-    rect = P[-5:-1]                           # the rectangle closing the frustum
+    rect = P[-5:-1]  # the rectangle closing the frustum
     corners = np.array([[-0.5, -0.5], [639.5, -0.5], [639.5, 479.5], [-0.5, 479.5]])
     np.testing.assert_allclose(cam.project(rect), corners, atol=1e-9)
 
@@ -502,13 +527,13 @@ def test_camera_intrinsics_move_the_image_as_eq_2_says():
     xi0 = ex.values["xi"].copy()
     xi1 = ex.update(pi=(400.0, 200.0)).values["xi"]
     np.testing.assert_allclose(xi1 - xi0, np.broadcast_to([80.0, -40.0], xi0.shape), atol=1e-9)
-    xi2 = ex.update(s1=1200.0).values["xi"]                 # doubled s1: x offsets from pi double
+    xi2 = ex.update(s1=1200.0).values["xi"]  # doubled s1: x offsets from pi double
     np.testing.assert_allclose(xi2[:, 0] - 400.0, 2 * (xi1[:, 0] - 400.0), rtol=1e-12)
     np.testing.assert_allclose(xi2[:, 1], xi1[:, 1], rtol=1e-12)
 
 
 def test_camera_points_behind_are_hidden():
-    ex = CameraExplorer().update(t=(2.0, 1.5, -2.0))   # inside the fold, some corners behind
+    ex = CameraExplorer().update(t=(2.0, 1.5, -2.0))  # inside the fold, some corners behind
     behind = ex.values["n_behind"]
     assert 0 < behind < len(ex.values["xi"])
     assert np.isnan(ex.values["xi"]).any(axis=1).sum() == behind
@@ -518,6 +543,7 @@ def test_camera_points_behind_are_hidden():
 # --------------------------------------------------------------------------------------
 # RotationExplorer (App. B)
 # --------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("az, el, angle", [(0.6, 0.5, 1.2), (-2.0, -0.3, 2.9), (1.0, 1.2, 5.5), (3.0, 0.0, 0.0)])
 def test_rotation_rotated_point_and_object(az, el, angle):
@@ -548,8 +574,9 @@ def test_rotation_vector_flips_past_pi():
     xs, ys, zs = ex.artists["canonical_tip"].get_data_3d()
     np.testing.assert_allclose([xs[0], ys[0], zs[0]], (2 * np.pi - 4.0) * -u, atol=1e-12)
     # Same rotation either way.
-    np.testing.assert_allclose(Rotation.from_rotvec(ex.values["canonical"]).as_matrix(),
-                               Rotation.from_rotvec(4.0 * u).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(
+        Rotation.from_rotvec(ex.values["canonical"]).as_matrix(), Rotation.from_rotvec(4.0 * u).as_matrix(), atol=1e-12
+    )
 
 
 def test_rotation_at_pi_keeps_the_half_open_ball():
@@ -568,6 +595,7 @@ def test_rotation_at_pi_keeps_the_half_open_ball():
 # --------------------------------------------------------------------------------------
 # CalibrationExplorer (§2.2, App. C)
 # --------------------------------------------------------------------------------------
+
 
 def test_calibration_3d_target_recovers_truth():
     ex = CalibrationExplorer(noise=0.0)
@@ -588,9 +616,9 @@ def test_calibration_noise_and_uncertainty():
     drawn = ex.artists["res_refined"].get_offsets()
     np.testing.assert_allclose(drawn, res.residuals)
     std_half = ex.values["std"].copy()
-    std_one = ex.update(noise=1.0).values["std"]            # same draw, twice the noise
+    std_one = ex.update(noise=1.0).values["std"]  # same draw, twice the noise
     np.testing.assert_allclose(std_one[6:12], 2 * std_half[6:12], rtol=0.05)
-    std_few = ex.update(n_points=30).values["std"]           # fewer points: less certain
+    std_few = ex.update(n_points=30).values["std"]  # fewer points: less certain
     assert np.all(std_few[6:10] > std_one[6:10])
     assert f"{std_few[8]:6.2g}" in ex.artists["table"].get_text()
 
@@ -622,11 +650,12 @@ def test_calibration_is_seeded():
 # SensorExplorer (App. A)
 # --------------------------------------------------------------------------------------
 
+
 def test_sensor_gain_brightens_and_light_improves_snr():
     ex = SensorExplorer(exposure_time=1 / 60, iso=100, f_number=8.0)
     dn100 = ex.values["mean_dn"]
     dn1600 = ex.update(iso=1600).values["mean_dn"]
-    assert dn1600 == pytest.approx(16 * dn100, rel=0.05)           # ISO is linear in the gain
+    assert dn1600 == pytest.approx(16 * dn100, rel=0.05)  # ISO is linear in the gain
     # Figure 9: ISO 100 at 1 s against ISO 1600 at 1/15 s, same brightness, less noise.
     low = SensorExplorer(exposure_time=1.0, iso=100, f_number=20.0, brightness=2e6).values
     high = SensorExplorer(exposure_time=1 / 15, iso=1600, f_number=20.0, brightness=2e6).values
@@ -651,13 +680,16 @@ def test_sensor_clipping_and_histogram():
     ex.update(exposure_time=1.0, iso=3200)
     frame = ex.values["frame"]
     s = ex.values["sensor"]
-    assert ex.values["clipped_fraction"] == pytest.approx(np.mean(frame >= s.saturation_dn)) and \
-        ex.values["clipped_fraction"] > 0.5
+    assert (
+        ex.values["clipped_fraction"] == pytest.approx(np.mean(frame >= s.saturation_dn))
+        and ex.values["clipped_fraction"] > 0.5
+    )
     assert ex.values["hist"].sum() == frame.size
     counts, _ = np.histogram(frame, bins=ex.edges)
     np.testing.assert_array_equal(ex.values["hist"], counts)
-    np.testing.assert_allclose(np.asarray(ex.artists["frame"].get_array()),
-                               (frame - s.black_level) / (s.max_dn - s.black_level))
+    np.testing.assert_allclose(
+        np.asarray(ex.artists["frame"].get_array()), (frame - s.black_level) / (s.max_dn - s.black_level)
+    )
 
 
 def test_sensor_is_seeded():
@@ -669,6 +701,7 @@ def test_sensor_is_seeded():
 # --------------------------------------------------------------------------------------
 # BayerExplorer (App. A)
 # --------------------------------------------------------------------------------------
+
 
 def test_bayer_mosaic_keeps_one_colour_per_pixel():
     ex = BayerExplorer(pattern="RGGB")
@@ -725,6 +758,7 @@ def test_failed_computation_leaves_the_explorer_unchanged(monkeypatch):
 # camcourse.scenes: the synthetic scenes of the figures and explorers
 # --------------------------------------------------------------------------------------
 
+
 def test_bookshelf_books_at_equal_steps_of_inverse_depth():
     from camcourse import scenes
 
@@ -735,7 +769,7 @@ def test_bookshelf_books_at_equal_steps_of_inverse_depth():
     assert set(np.unique(depth)) == set(book_depths) | {1.25 * 9000.0}
     # The focused book: white with black bands every third row, nothing else.
     on_book = depth == book_depths[focus]
-    assert set(np.unique(image[on_book])) <= {0.0, 0.6, 1.0}   # 0.6: its spine's edge
+    assert set(np.unique(image[on_book])) <= {0.0, 0.6, 1.0}  # 0.6: its spine's edge
     assert 0.3 < (image[on_book][:, 0] == 0.0).mean() < 0.7
 
 
@@ -754,14 +788,17 @@ def test_figures_and_aperture_explorer_photograph_one_bookshelf():
     np.testing.assert_array_equal(ex.layer_depths, book_depths)
 
 
-@pytest.mark.parametrize("call, match", [
-    (lambda s: s.bookshelf(shape=(10, 240)), r"shape must be a pair \(rows, columns\) of integers >= 16"),
-    (lambda s: s.bookshelf(near=5000.0, far=4000.0), "near must be less than far"),
-    (lambda s: s.bookshelf(near=-1.0), "near must be > 0"),
-    (lambda s: s.bookshelf(book_width=(9, 9)), "book_width must be"),
-    (lambda s: s.grey_chart((96, 100)), "at least 160 columns"),
-    (lambda s: s.colour_chart((4, 128)), "shape must be a pair"),
-])
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda s: s.bookshelf(shape=(10, 240)), r"shape must be a pair \(rows, columns\) of integers >= 16"),
+        (lambda s: s.bookshelf(near=5000.0, far=4000.0), "near must be less than far"),
+        (lambda s: s.bookshelf(near=-1.0), "near must be > 0"),
+        (lambda s: s.bookshelf(book_width=(9, 9)), "book_width must be"),
+        (lambda s: s.grey_chart((96, 100)), "at least 160 columns"),
+        (lambda s: s.colour_chart((4, 128)), "shape must be a pair"),
+    ],
+)
 def test_scenes_bad_input(call, match):
     from camcourse import scenes
 

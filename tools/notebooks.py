@@ -67,8 +67,12 @@ def _coalesce_streams(outputs):
     merged = []
     for out in outputs:
         prev = merged[-1] if merged else None
-        if (out.get("output_type") == "stream" and prev is not None and prev.get("output_type") == "stream"
-                and prev.get("name") == out.get("name")):
+        if (
+            out.get("output_type") == "stream"
+            and prev is not None
+            and prev.get("output_type") == "stream"
+            and prev.get("name") == out.get("name")
+        ):
             prev["text"] = _text(prev["text"]) + _text(out["text"])
         else:
             merged.append(out)
@@ -100,7 +104,7 @@ def canonical(nb, stem: str):
         if found not in order and f'"model_id": "{found}"' in text:
             order.append(found)
     stable = [_stable_id(stem, "widget", index, 32) for index in range(len(order))]
-    if set(order) != set(stable):             # already canonical (stored sorted): keep the names
+    if set(order) != set(stable):  # already canonical (stored sorted): keep the names
         for old, new in zip(order, stable):
             text = text.replace(old, new)
     nb = nbformat.from_dict(json.loads(text))

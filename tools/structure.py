@@ -54,8 +54,7 @@ class Module:
     def code_lines(self, first: int = 1, last: int | None = None) -> int:
         """Non-blank lines outside docstrings between ``first`` and ``last`` (1-based, inclusive)."""
         last = len(self.lines) if last is None else last
-        return sum(1 for i in range(first, last + 1)
-                   if i not in self.docstring_lines and self.lines[i - 1].strip())
+        return sum(1 for i in range(first, last + 1) if i not in self.docstring_lines and self.lines[i - 1].strip())
 
 
 def _docstring_lines(tree: ast.AST) -> set[int]:
@@ -63,8 +62,11 @@ def _docstring_lines(tree: ast.AST) -> set[int]:
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
             first = node.body[0]
-            if (isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
-                    and isinstance(first.value.value, str)):
+            if (
+                isinstance(first, ast.Expr)
+                and isinstance(first.value, ast.Constant)
+                and isinstance(first.value.value, str)
+            ):
                 out.update(range(first.lineno, first.end_lineno + 1))
     return out
 
@@ -140,7 +142,7 @@ def import_graph(modules: dict[str, Module]) -> dict[str, set[str]]:
             else:
                 if node.level:
                     here = name.split(".") if mod.is_package else name.split(".")[:-1]
-                    anchor = here[:len(here) - (node.level - 1)]
+                    anchor = here[: len(here) - (node.level - 1)]
                     source = ".".join(anchor + ([node.module] if node.module else []))
                 else:
                     source = node.module or ""
@@ -210,15 +212,23 @@ def repeated_runs(modules: dict[str, Module], min_lines: int = REPEAT_MIN_LINES)
     """
     seen: dict[tuple[str, ...], list[tuple[str, int, int]]] = defaultdict(list)
     for mod in modules.values():
-        code = [(i, line.strip()) for i, line in enumerate(mod.lines, 1)
-                if i not in mod.docstring_lines and line.strip() and not line.strip().startswith("#")]
+        code = [
+            (i, line.strip())
+            for i, line in enumerate(mod.lines, 1)
+            if i not in mod.docstring_lines and line.strip() and not line.strip().startswith("#")
+        ]
         for k in range(len(code) - min_lines + 1):
-            window = tuple(text for _, text in code[k:k + min_lines])
+            window = tuple(text for _, text in code[k : k + min_lines])
             seen[window].append((mod.name, k, code[k][0]))
     repeats = [places for places in seen.values() if len(places) > 1]
     starts = {(name, k) for places in repeats for name, k, _ in places}
-    return sorted([[(name, line) for name, _, line in places] for places in repeats
-                   if any((name, k - 1) not in starts for name, k, _ in places)])
+    return sorted(
+        [
+            [(name, line) for name, _, line in places]
+            for places in repeats
+            if any((name, k - 1) not in starts for name, k, _ in places)
+        ]
+    )
 
 
 @dataclass
@@ -246,8 +256,10 @@ class Report:
 
     def text(self, top: int = 10) -> str:
         """The report as printed by the command line."""
-        out = [f"{len(self.modules)} modules, {sum(self.modules.values())} non-docstring lines, "
-               f"{len(self.functions)} functions"]
+        out = [
+            f"{len(self.modules)} modules, {sum(self.modules.values())} non-docstring lines, "
+            f"{len(self.functions)} functions"
+        ]
         out.append(f"largest modules (limit {self.max_module}):")
         for name, n in sorted(self.modules.items(), key=lambda kv: (-kv[1], kv[0]))[:top]:
             out.append(f"  {n:5d} {name}{'  OVER' if n > self.max_module else ''}")
@@ -258,18 +270,28 @@ class Report:
         out += [f"  {' <-> '.join(c)}" for c in self.cycles]
         out.append(f"repeated runs of {REPEAT_MIN_LINES}+ identical code lines: {len(self.repeats)} (reported only)")
         out += [f"  {', '.join(f'{m}:{line}' for m, line in places)}" for places in self.repeats[:top]]
-        out.append("within limits" if self.ok else
-                   f"OVER the limits: {len(self.long_modules)} module(s), {len(self.long_functions)} "
-                   f"function(s), {len(self.cycles)} cycle(s)")
+        out.append(
+            "within limits"
+            if self.ok
+            else f"OVER the limits: {len(self.long_modules)} module(s), {len(self.long_functions)} "
+            f"function(s), {len(self.cycles)} cycle(s)"
+        )
         return "\n".join(out)
 
 
-def measure(root: str | Path = ".", *, max_module: int = MAX_MODULE_LINES,
-            max_function: int = MAX_FUNCTION_LINES) -> Report:
+def measure(
+    root: str | Path = ".", *, max_module: int = MAX_MODULE_LINES, max_function: int = MAX_FUNCTION_LINES
+) -> Report:
     """All measures of the camcourse package under ``root``."""
     modules = load_package(root)
-    return Report(module_lines(modules), function_lines(modules), import_cycles(import_graph(modules)),
-                  repeated_runs(modules), max_module, max_function)
+    return Report(
+        module_lines(modules),
+        function_lines(modules),
+        import_cycles(import_graph(modules)),
+        repeated_runs(modules),
+        max_module,
+        max_function,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

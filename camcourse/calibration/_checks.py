@@ -18,8 +18,7 @@ def _check_pair(W, xi, wname="W", xname="xi"):
     W = as_points(W, wname, 3, batch=False)
     xi = as_points(xi, xname, 2, batch=False)
     if W.shape[0] != xi.shape[0]:
-        raise ValueError(f"{wname} and {xname} must have the same number of points, "
-                         f"got {W.shape[0]} and {xi.shape[0]}")
+        raise ValueError(f"{wname} and {xname} must have the same number of points, got {W.shape[0]} and {xi.shape[0]}")
     return W, xi
 
 
@@ -29,15 +28,17 @@ _MODEL_SIZES = {"radial": 2, "opencv5": 5}
 def _check_model(model):
     """Number of distortion coefficients of a model name."""
     if not isinstance(model, str) or model not in _MODEL_SIZES:
-        raise ValueError(f"model must be 'radial' (k1, k2, the notes') or 'opencv5' (k1, k2, p1, p2, k3, "
-                         f"OpenCV's and Bouguet's), got {model!r}")
+        raise ValueError(
+            f"model must be 'radial' (k1, k2, the notes') or 'opencv5' (k1, k2, p1, p2, k3, "
+            f"OpenCV's and Bouguet's), got {model!r}"
+        )
     return _MODEL_SIZES[model]
 
 
 def _resize_k(k, nk):
     """A starting ``k`` for a model of ``nk`` coefficients (extra terms start at 0)."""
     out = np.zeros(nk)
-    out[:min(nk, len(k))] = np.asarray(k, float)[:nk]
+    out[: min(nk, len(k))] = np.asarray(k, float)[:nk]
     return out
 
 
@@ -52,7 +53,7 @@ class _FitOptions:
     strict: bool
     distortion: bool
     model: str
-    nk: int             # number of distortion coefficients of the model
+    nk: int  # number of distortion coefficients of the model
 
 
 def _fit_options(max_iterations, ftol, xtol, gtol, strict, distortion, model):

@@ -105,14 +105,14 @@ class _ArrowNormal:
         return np.concatenate([np.diag(self.U), np.diagonal(self.E, axis1=1, axis2=2).ravel()])
 
     def matvec(self, x):
-        xi, xv = x[:self.ni], x[self.ni:].reshape(self.V, 6)
+        xi, xv = x[: self.ni], x[self.ni :].reshape(self.V, 6)
         yi = self.U @ xi + np.einsum("vij,vj->i", self.C, xv)
         yv = np.einsum("vij,i->vj", self.C, xi) + np.einsum("vij,vj->vi", self.E, xv)
         return np.concatenate([yi, yv.ravel()])
 
     def _schur(self, U, C, E, ri, rv):
         Einv = np.linalg.inv(E)
-        CE = C @ Einv                                        # (V, ni, 6)
+        CE = C @ Einv  # (V, ni, 6)
         S = U - np.einsum("vij,vkj->ik", CE, C)
         xi = np.linalg.solve(S, ri - np.einsum("vij,vj->i", CE, rv))
         xv = np.einsum("vij,vj->vi", Einv, rv - np.einsum("vij,i->vj", C, xi))
@@ -120,20 +120,20 @@ class _ArrowNormal:
 
     def solve_damped(self, lam, d, rhs):
         q = np.sqrt(d)
-        qi, qv = q[:self.ni], q[self.ni:].reshape(self.V, 6)
+        qi, qv = q[: self.ni], q[self.ni :].reshape(self.V, 6)
         U = self.U / qi[:, None] / qi[None, :]
         U[np.diag_indices_from(U)] += lam
         C = self.C / qi[None, :, None] / qv[:, None, :]
         E = self.E / qv[:, :, None] / qv[:, None, :]
         E = E + lam * np.eye(6)
         r = rhs / q
-        xi, xv, _ = self._schur(U, C, E, r[:self.ni], r[self.ni:].reshape(self.V, 6))
+        xi, xv, _ = self._schur(U, C, E, r[: self.ni], r[self.ni :].reshape(self.V, 6))
         return np.concatenate([xi, xv.ravel()]) / q
 
     def intrinsic_inverse(self):
         """The (ni, ni) intrinsic block of ``A^-1``: the inverse Schur complement."""
         q = np.sqrt(np.clip(self.diag(), np.finfo(float).tiny, None))
-        qi, qv = q[:self.ni], q[self.ni:].reshape(self.V, 6)
+        qi, qv = q[: self.ni], q[self.ni :].reshape(self.V, 6)
         U = self.U / qi[:, None] / qi[None, :]
         C = self.C / qi[None, :, None] / qv[:, None, :]
         E = self.E / qv[:, :, None] / qv[:, None, :]
@@ -163,8 +163,10 @@ def _step_stop(A, g, F, xtol, floor):
     # The damping shrank the step to nothing while e(p) still slopes: the
     # downhill direction leaves the model's domain (s_j -> 0, a point behind
     # the camera) or is too ill-conditioned to follow.  Not a minimum.
-    return False, (f"stalled: step below xtol={xtol:g} while the gradient is not small (largest "
-                   f"residual-Jacobian cosine {cosine:.2g}), e.g. on the constraint s > 0")
+    return False, (
+        f"stalled: step below xtol={xtol:g} while the gradient is not small (largest "
+        f"residual-Jacobian cosine {cosine:.2g}), e.g. on the constraint s > 0"
+    )
 
 
 @dataclass(frozen=True)
@@ -233,13 +235,13 @@ def _levenberg_marquardt(evaluate, p0, n_points, max_iterations, ftol, xtol, gto
     iterations = 0
     message = f"reached max_iterations={max_iterations} without meeting a convergence test"
     converged = False
-    floor = n_points * _RMS_FLOOR ** 2
+    floor = n_points * _RMS_FLOOR**2
     while True:
         if F <= floor:
             converged, message = True, "exact fit (rms below 1e-10 px)"
             break
         d = A.diag()
-        d[d <= 0] = 1.0               # a parameter with no influence: leave its scale alone
+        d[d <= 0] = 1.0  # a parameter with no influence: leave its scale alone
         dsq = np.sqrt(d)
         if np.max(np.abs(g / dsq)) <= gtol * np.sqrt(F):
             converged, message = True, f"scaled gradient below gtol={gtol:g}"

@@ -154,8 +154,8 @@ def _dlt_rows(P, xi):
     w = np.concatenate([P, np.ones((N, 1))], axis=1)
     Q = np.zeros((N, 2, 3 * m))
     Q[:, 0, 0:m] = w
-    Q[:, 1, m:2 * m] = w
-    Q[:, :, 2 * m:] = -xi[:, :, None] * w[:, None, :]
+    Q[:, 1, m : 2 * m] = w
+    Q[:, :, 2 * m :] = -xi[:, :, None] * w[:, None, :]
     return Q.reshape(2 * N, 3 * m)
 
 
@@ -164,8 +164,8 @@ def _unpack(q):
     scale = np.linalg.norm(q[8:11])
     if not scale > 0:
         raise DegenerateConfigurationError(
-            "q(9:11) is zero, so it cannot be normalized to the unit vector k; "
-            "the solution does not describe a camera")
+            "q(9:11) is zero, so it cannot be normalized to the unit vector k; the solution does not describe a camera"
+        )
     q = q / scale
     B = q.reshape(3, 4)[:, :3]
     a = q.reshape(3, 4)[:, 3]
@@ -178,7 +178,8 @@ def _unpack(q):
         raise DegenerateConfigurationError(
             f"c{j + 1}{j + 1} - pi{j + 1}^2 = {s_sq[j]:.3g} is not positive, so s{j + 1} would be "
             f"zero or imaginary (row b{j + 1} of B is parallel to k); the points and pixels are not "
-            "consistent with a camera (check the correspondences)")
+            "consistent with a camera (check the correspondences)"
+        )
     s = np.sqrt(s_sq)
     M = np.array([[s[0], 0.0, pi[0]], [0.0, s[1], pi[1]], [0.0, 0.0, 1.0]])  # [A; 0 0 1]
     R = np.linalg.solve(M, B)
@@ -295,12 +296,14 @@ def linear_calibration(W, xi):
     N = W.shape[0]
     if N < 6:
         raise DegenerateConfigurationError(
-            f"linear calibration needs at least 6 points (11 unknowns, 2 equations per point), got {N}")
+            f"linear calibration needs at least 6 points (11 unknowns, 2 equations per point), got {N}"
+        )
     sv = _plane_singular_values(W)
     if sv[2] <= _PLANAR_RTOL * sv[0]:
         raise DegenerateConfigurationError(
             "the world points are coplanar; a single-view calibration needs a non-coplanar "
-            "target (or use calibrate_views with several views of the plane)")
+            "target (or use calibrate_views with several views of the plane)"
+        )
     # Why normalize: Q mixes entries of order 1 (the ones in w_n), |W| and
     # |xi| |W| (thousands of pixel-units), so its singular values span many
     # orders of magnitude and the smallest singular vector is swamped by
@@ -313,15 +316,15 @@ def linear_calibration(W, xi):
     try:
         xin, Tx = hartley_normalization(xi)
     except DegenerateConfigurationError:
-        raise DegenerateConfigurationError(
-            "the pixel points xi all coincide; they cannot determine a camera") from None
+        raise DegenerateConfigurationError("the pixel points xi all coincide; they cannot determine a camera") from None
     Q = dlt_matrix(Wn, xin)
     sing, Vt = _smallest_singular(Q)
     if sing[-2] <= _RANK_RTOL * sing[0] or sing[-2] <= (1 + 1e-6) * sing[-1]:
         raise DegenerateConfigurationError(
             "the DLT matrix Q is rank-deficient (its two smallest singular values "
             f"{sing[-2]:.3g} and {sing[-1]:.3g} are not separated): the points do not determine "
-            "a unique camera (e.g. they lie on a few lines or on a twisted cubic)")
+            "a unique camera (e.g. they lie on a few lines or on a twisted cubic)"
+        )
     Pn = Vt[-1].reshape(3, 4)
     # Pn maps normalized world to normalized pixels: P = Tx^-1 Pn TW.
     P = np.linalg.solve(Tx, Pn @ TW)
@@ -330,5 +333,6 @@ def linear_calibration(W, xi):
     if behind:
         raise DegenerateConfigurationError(
             f"the linear solution places {behind} of {N} world points behind the camera; "
-            "the correspondences between W and xi are probably wrong")
+            "the correspondences between W and xi are probably wrong"
+        )
     return cam

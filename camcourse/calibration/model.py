@@ -104,9 +104,9 @@ def _project_jac5(W, R, dR, Vp, X, X3, inv, x0, x1, pi, s, k, jac):
     J[..., 0, 8] = y[..., 0]
     J[..., 1, 9] = y[..., 1]
     dk = dk * np.asarray(s)[:, None]
-    J[..., 10:12] = dk[..., 0:2]      # k1, k2 where the notes put them
-    J[..., 12:14] = dk[..., 2:4]      # p1, p2
-    J[..., 14] = dk[..., 4]           # k3
+    J[..., 10:12] = dk[..., 0:2]  # k1, k2 where the notes put them
+    J[..., 12:14] = dk[..., 2:4]  # p1, p2
+    J[..., 14] = dk[..., 4]  # k3
     return xi, X3, J
 
 
@@ -147,8 +147,7 @@ def projection_jacobian(camera, W):
     R, dR = rotvec_to_matrix(camera.rotvec, return_jacobian=True)
     _, X3, J = _project_jac(W[None], R[None], dR[None], camera.t[None], camera.pi, camera.s, camera.k)
     if np.any(X3 <= 0):
-        raise ValueError(f"W must be in front of the camera (X3 > 0), got {int(np.sum(X3 <= 0))} "
-                         "point(s) with X3 <= 0")
+        raise ValueError(f"W must be in front of the camera (X3 > 0), got {int(np.sum(X3 <= 0))} point(s) with X3 <= 0")
     return J[0]
 
 

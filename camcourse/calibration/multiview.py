@@ -30,8 +30,10 @@ def _as_views(W_views, xi_views):
         xi_list = list(xi_views)
     else:
         shape = getattr(np.asarray(xi_views, dtype=object), "shape", ())
-        raise ValueError("xi_views must be a sequence of (N_v, 2) arrays or a (V, N, 2) array, "
-                         f"got {type(xi_views).__name__} of shape {shape}")
+        raise ValueError(
+            "xi_views must be a sequence of (N_v, 2) arrays or a (V, N, 2) array, "
+            f"got {type(xi_views).__name__} of shape {shape}"
+        )
     V = len(xi_list)
     if V == 0:
         raise ValueError("xi_views must contain at least one view, got 0")
@@ -41,26 +43,39 @@ def _as_views(W_views, xi_views):
     elif (isinstance(W_views, np.ndarray) and W_views.ndim == 3) or isinstance(W_views, (list, tuple)):
         W_list = list(W_views)
     else:
-        raise ValueError("W_views must be an (N, 3) array shared by all views, a (V, N, 3) array "
-                         f"or a sequence of (N_v, 3) arrays, got {type(W_views).__name__}")
+        raise ValueError(
+            "W_views must be an (N, 3) array shared by all views, a (V, N, 3) array "
+            f"or a sequence of (N_v, 3) arrays, got {type(W_views).__name__}"
+        )
     if len(W_list) != V:
-        raise ValueError("W_views and xi_views must have the same number of views, "
-                         f"got {len(W_list)} and {V}")
+        raise ValueError(f"W_views and xi_views must have the same number of views, got {len(W_list)} and {V}")
     W_list = [as_points(w, f"W_views[{v}]", 3, batch=False) for v, w in enumerate(W_list)]
     for v, (w, x) in enumerate(zip(W_list, xi_list)):
         if w.shape[0] != x.shape[0]:
-            raise ValueError(f"W_views[{v}] and xi_views[{v}] must have the same number of points, "
-                             f"got {w.shape[0]} and {x.shape[0]}")
+            raise ValueError(
+                f"W_views[{v}] and xi_views[{v}] must have the same number of points, got {w.shape[0]} and {x.shape[0]}"
+            )
         if w.shape[0] < 4:
             raise DegenerateConfigurationError(
-                f"view {v} has {w.shape[0]} points; a view needs at least 4 (planar target) "
-                "or 6 (non-coplanar target)")
+                f"view {v} has {w.shape[0]} points; a view needs at least 4 (planar target) or 6 (non-coplanar target)"
+            )
     return W_list, xi_list
 
 
-
-def calibrate_views(W_views, xi_views, initial=None, distortion=True, max_iterations=100, *,
-                    ftol=1e-12, xtol=1e-10, gtol=1e-10, strict=True, model="radial", fix_k3=False):
+def calibrate_views(
+    W_views,
+    xi_views,
+    initial=None,
+    distortion=True,
+    max_iterations=100,
+    *,
+    ftol=1e-12,
+    xtol=1e-10,
+    gtol=1e-10,
+    strict=True,
+    model="radial",
+    fix_k3=False,
+):
     """Calibrate one camera from several views sharing its intrinsics.
 
     Beyond the notes, which calibrate from one view of a non-coplanar target (§2.2, App. C):
@@ -142,11 +157,14 @@ def calibrate_views(W_views, xi_views, initial=None, distortion=True, max_iterat
     if as_bool(fix_k3, "fix_k3") and opts.nk != 5:
         raise ValueError("fix_k3 applies to model='opencv5' only (the radial model has no k3)")
     problem = _Views(W_list, xi_list, _initial_views(W_list, xi_list, initial), opts, fix_k3)
-    fit = _levenberg_marquardt(problem.evaluate, problem.p0, problem.M, opts.max_iterations,
-                               opts.ftol, opts.xtol, opts.gtol)
+    fit = _levenberg_marquardt(
+        problem.evaluate, problem.p0, problem.M, opts.max_iterations, opts.ftol, opts.xtol, opts.gtol
+    )
     if not fit.converged and opts.strict:
-        raise ConvergenceError(f"calibrate_views: {fit.message} (mean squared error went from "
-                               f"{fit.history[0]:.6g} to {fit.history[-1]:.6g} px^2)")
+        raise ConvergenceError(
+            f"calibrate_views: {fit.message} (mean squared error went from "
+            f"{fit.history[0]:.6g} to {fit.history[-1]:.6g} px^2)"
+        )
     return _views_result(problem, fit, opts)
 
 
@@ -167,8 +185,8 @@ class _Views:
         self.xip = np.zeros((V, n, 2))
         for v in range(V):
             self.Wp[v] = W_list[v][0]
-            self.Wp[v, :self.counts[v]] = W_list[v]
-            self.xip[v, :self.counts[v]] = xi_list[v]
+            self.Wp[v, : self.counts[v]] = W_list[v]
+            self.xip[v, : self.counts[v]] = xi_list[v]
         self.M = int(self.counts.sum())
         self.k_init = _resize_k(k0, opts.nk) if opts.distortion else np.zeros(opts.nk)
         nfree = (4 if fix_k3 else opts.nk) if opts.distortion else 0
@@ -176,15 +194,16 @@ class _Views:
         self.ni = 4 + self.kfree.size
         # Columns of the projection Jacobian for the free intrinsics: pi, s, then k in the order of k.
         self.icols = np.r_[6:10, 10 + self.kfree]
-        self.p0 = np.concatenate([pi0, s0, self.k_init[self.kfree],
-                                  np.concatenate([np.r_[c.rotvec, c.t] for c in starts])])
+        self.p0 = np.concatenate(
+            [pi0, s0, self.k_init[self.kfree], np.concatenate([np.r_[c.rotvec, c.t] for c in starts])]
+        )
         self.maskf = self.mask[..., None].astype(float)
 
     def unpack(self, p):
         """``pi, s, k`` and the (V, 6) extrinsics ``[r, t]`` of a parameter vector."""
         k = self.k_init.copy()
-        k[self.kfree] = p[4:self.ni]
-        return p[0:2], p[2:4], k, p[self.ni:].reshape(self.V, 6)
+        k[self.kfree] = p[4 : self.ni]
+        return p[0:2], p[2:4], k, p[self.ni :].reshape(self.V, 6)
 
     def evaluate(self, p, jac):
         """Residuals, or ``(e, block-arrow J^T J, J^T e)``; None outside the model's domain."""
@@ -223,15 +242,22 @@ def _views_result(problem, fit, opts):
     pi, s, k, ext = problem.unpack(p)
     cameras = tuple(Camera(rotvec=ext[v, :3], t=ext[v, 3:], pi=pi, s=s, k=k) for v in range(V))
     sse, M, counts = float(e @ e), problem.M, problem.counts
-    cov = _covariance(A.intrinsic_inverse(), _sigma2(sse, 2 * M, p.size), np.r_[0:4, 4 + problem.kfree],
-                      4 + opts.nk)
+    cov = _covariance(A.intrinsic_inverse(), _sigma2(sse, 2 * M, p.size), np.r_[0:4, 4 + problem.kfree], 4 + opts.nk)
     e3 = e.reshape(V, -1, 2)
     per_view = np.sqrt(np.einsum("vni,vni->v", e3, e3) / counts)
     return MultiViewResult(
-        pi=_frozen(pi), s=_frozen(s), k=_frozen(k), cameras=cameras,
-        rms=float(np.sqrt(sse / M)), per_view_rms=_frozen(per_view),
-        covariance=_frozen(cov), std=_frozen(np.sqrt(np.diag(cov))),
-        iterations=fit.iterations, cost_history=_frozen(fit.history), converged=fit.converged,
-        message=fit.message, residuals=tuple(_frozen(e3[v, :counts[v]]) for v in range(V)),
+        pi=_frozen(pi),
+        s=_frozen(s),
+        k=_frozen(k),
+        cameras=cameras,
+        rms=float(np.sqrt(sse / M)),
+        per_view_rms=_frozen(per_view),
+        covariance=_frozen(cov),
+        std=_frozen(np.sqrt(np.diag(cov))),
+        iterations=fit.iterations,
+        cost_history=_frozen(fit.history),
+        converged=fit.converged,
+        message=fit.message,
+        residuals=tuple(_frozen(e3[v, : counts[v]]) for v in range(V)),
         model=opts.model,
     )

@@ -23,8 +23,19 @@ from .uncertainty import _covariance, _sigma2
 __all__ = ["calibrate"]
 
 
-def calibrate(W, xi, initial=None, distortion=True, max_iterations=100, *,
-              ftol=1e-12, xtol=1e-10, gtol=1e-10, strict=True, model="radial"):
+def calibrate(
+    W,
+    xi,
+    initial=None,
+    distortion=True,
+    max_iterations=100,
+    *,
+    ftol=1e-12,
+    xtol=1e-10,
+    gtol=1e-10,
+    strict=True,
+    model="radial",
+):
     """Calibrate one camera from one view of a non-coplanar target (§2.2, eq. (4)).
 
     Minimizes ``e(p) = (1/N) sum |c(W_n; p) - xi_n|^2`` over
@@ -104,11 +115,14 @@ def calibrate(W, xi, initial=None, distortion=True, max_iterations=100, *,
     W, xi = _check_pair(W, xi)
     opts = _fit_options(max_iterations, ftol, xtol, gtol, strict, distortion, model)
     problem = _OneView(W, xi, _starting_camera(W, xi, initial), opts)
-    fit = _levenberg_marquardt(problem.evaluate, problem.p0, problem.N, opts.max_iterations,
-                               opts.ftol, opts.xtol, opts.gtol)
+    fit = _levenberg_marquardt(
+        problem.evaluate, problem.p0, problem.N, opts.max_iterations, opts.ftol, opts.xtol, opts.gtol
+    )
     if not fit.converged and opts.strict:
-        raise ConvergenceError(f"calibrate: {fit.message} (e(p) went from {fit.history[0]:.6g} to "
-                               f"{fit.history[-1]:.6g} px^2); try a better initial camera or more iterations")
+        raise ConvergenceError(
+            f"calibrate: {fit.message} (e(p) went from {fit.history[0]:.6g} to "
+            f"{fit.history[-1]:.6g} px^2); try a better initial camera or more iterations"
+        )
     return _one_view_result(problem, fit)
 
 
@@ -117,20 +131,24 @@ def _starting_camera(W, xi, initial):
     N = W.shape[0]
     if N < 6:
         raise DegenerateConfigurationError(
-            f"calibration needs at least 6 points (2 equations each for 12 parameters), got {N}")
+            f"calibration needs at least 6 points (2 equations each for 12 parameters), got {N}"
+        )
     if _is_planar(W):
         # A plane's image is a homography (8 numbers), fewer than the 10
         # parameters of a distortion-free camera: no start can fix that.
         raise DegenerateConfigurationError(
             "the world points are coplanar; a single-view calibration needs a non-coplanar "
-            "target (or use calibrate_views with several views of the plane)")
+            "target (or use calibrate_views with several views of the plane)"
+        )
     if initial is None:
         return linear_calibration(W, xi)
     start = as_camera(initial, "initial")
     behind = int(np.count_nonzero(~start.in_front(W)))
     if behind:
-        raise ValueError(f"initial: {behind} of {N} world points are behind the initial camera "
-                         "(X3 <= 0); give a camera that sees the target")
+        raise ValueError(
+            f"initial: {behind} of {N} world points are behind the initial camera "
+            "(X3 <= 0); give a camera that sees the target"
+        )
     return start
 
 

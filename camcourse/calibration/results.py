@@ -148,4 +148,3 @@ class MultiViewResult:
     message: str = ""
     residuals: tuple = ()
     model: str = "radial"
-

@@ -41,8 +41,8 @@ def _covariance(block_inverse, sigma2, index, size):
     """
     if block_inverse is None:
         raise DegenerateConfigurationError(
-            "the normal matrix J^T J is singular at the optimum: the data do not determine "
-            "all parameters")
+            "the normal matrix J^T J is singular at the optimum: the data do not determine all parameters"
+        )
     cov = np.zeros((size, size))
     cov[np.ix_(index, index)] = sigma2 * block_inverse
     return cov
@@ -77,12 +77,16 @@ def _joint_covariance(result, W_views):
         J = _project_jac(W[None], R[None], dR[None], cam.t[None], cam.pi, cam.s, cam.k)[2][0].reshape(-1, 10 + nk)
         block = np.zeros((J.shape[0], ni + 6 * V))
         block[:, :ni] = J[:, icols]
-        block[:, ni + 6 * v:ni + 6 * v + 6] = J[:, 0:6]
+        block[:, ni + 6 * v : ni + 6 * v + 6] = J[:, 0:6]
         rows.append(block)
     J = np.concatenate(rows)
     e = np.concatenate([np.ravel(r) for r in result.residuals])
-    cov = _covariance(_DenseNormal(J.T @ J).inverse(), _sigma2(float(e @ e), J.shape[0], J.shape[1]),
-                      np.arange(J.shape[1]), J.shape[1])
+    cov = _covariance(
+        _DenseNormal(J.T @ J).inverse(),
+        _sigma2(float(e @ e), J.shape[0], J.shape[1]),
+        np.arange(J.shape[1]),
+        J.shape[1],
+    )
     return cov, ni, kfree
 
 
@@ -136,8 +140,9 @@ def cramer_rao_bound(camera, W, sigma, distortion=True):
     if np.any(scale == 0) or np.linalg.cond(info / np.outer(scale, scale)) > 1e12:
         raise DegenerateConfigurationError(
             "the Jacobian is rank deficient: these points do not determine all parameters "
-            "(e.g. a planar target seen in a single view)")
+            "(e.g. a planar target seen in a single view)"
+        )
     # Inverted in the same scaled variables as calibrate's covariance, so that
     # the two agree to rounding however different the parameters' units are.
-    cov[np.ix_(free, free)] = sigma ** 2 * _DenseNormal(info).inverse()
+    cov[np.ix_(free, free)] = sigma**2 * _DenseNormal(info).inverse()
     return cov

@@ -44,12 +44,14 @@ def _initial_views(W_list, xi_list, initial):
     for v, cam in enumerate(starts):
         behind = int(np.count_nonzero(~cam.in_front(W_list[v])))
         if behind and isinstance(initial, (list, tuple)):
-            raise ValueError(f"initial: view {v} has {behind} of {W_list[v].shape[0]} points behind its "
-                             "starting camera (X3 <= 0)")
+            raise ValueError(
+                f"initial: view {v} has {behind} of {W_list[v].shape[0]} points behind its starting camera (X3 <= 0)"
+            )
         if behind:
             raise DegenerateConfigurationError(
                 f"the initialization places {behind} of {W_list[v].shape[0]} points of view {v} behind "
-                "the camera; the correspondences of that view are probably wrong")
+                "the camera; the correspondences of that view are probably wrong"
+            )
     return np.array([K[0, 2], K[1, 2]]), np.array([K[0, 0], K[1, 1]]), k0, starts
 
 
@@ -65,8 +67,7 @@ def _from_initial(initial, V):
         starts = [as_camera(c, f"initial[{v}]") for v, c in enumerate(initial)]
         first = starts[0]
     else:
-        raise ValueError("initial must be None, a Camera or a sequence of Cameras, "
-                         f"got {type(initial).__name__}")
+        raise ValueError(f"initial must be None, a Camera or a sequence of Cameras, got {type(initial).__name__}")
     pi0, s0 = first.pi, first.s
     return np.array([[s0[0], 0, pi0[0]], [0, s0[1], pi0[1]], [0, 0, 1.0]]), starts, first.k
 
@@ -97,14 +98,16 @@ def _computed_starts(W_list, xi_list, K):
 def _starting_intrinsics(homographies, W_list, xi_list, planar):
     """K from two or more plane homographies (Zhang), else the median of the 3-D views' linear K."""
     if len(homographies) >= 2:
-        return _zhang_intrinsics([h[0] for h in homographies.values()],
-                                 np.concatenate([xi_list[v] for v in homographies])), {}
+        return _zhang_intrinsics(
+            [h[0] for h in homographies.values()], np.concatenate([xi_list[v] for v in homographies])
+        ), {}
     if len(homographies) < len(W_list):
         linear = {v: _linear_view(W_list[v], xi_list[v], v) for v in range(len(W_list)) if not planar[v]}
         return np.median(np.stack([c.K for c in linear.values()]), axis=0), linear
     raise DegenerateConfigurationError(
         "one view of a planar target cannot determine the intrinsics; give at least two "
-        "views (three or more recommended) at different tilts, or a non-coplanar target")
+        "views (three or more recommended) at different tilts, or a non-coplanar target"
+    )
 
 
 def _linear_view(W, xi, v):
@@ -126,30 +129,33 @@ def _plane_frame(W):
 def _homography(uv, xi, name):
     """Normalized DLT for ``xi ~ H [uv; 1]``: 2N x 9 system, smallest singular vector."""
     if uv.shape[0] < 4:
-        raise DegenerateConfigurationError(
-            f"{name}: a planar view needs at least 4 points, got {uv.shape[0]}")
+        raise DegenerateConfigurationError(f"{name}: a planar view needs at least 4 points, got {uv.shape[0]}")
     try:
         un, Tu = hartley_normalization(uv)
     except DegenerateConfigurationError:
         raise DegenerateConfigurationError(
-            f"{name}: its target points (W_views) all coincide; they cannot determine a homography") from None
+            f"{name}: its target points (W_views) all coincide; they cannot determine a homography"
+        ) from None
     try:
         xn, Tx = hartley_normalization(xi)
     except DegenerateConfigurationError:
         raise DegenerateConfigurationError(
-            f"{name}: its pixel points (xi_views) all coincide; they cannot determine a homography") from None
+            f"{name}: its pixel points (xi_views) all coincide; they cannot determine a homography"
+        ) from None
     sing, Vt = _smallest_singular(_dlt_rows(un, xn))
     if sing[-2] <= _RANK_RTOL * sing[0]:
         raise DegenerateConfigurationError(
-            f"{name}: the homography is not determined (the target points are collinear)")
+            f"{name}: the homography is not determined (the target points are collinear)"
+        )
     return np.linalg.solve(Tx, Vt[-1].reshape(3, 3) @ Tu)
 
 
 def _zhang_row(H, i, j):
     """``h_i^T B h_j`` as a row acting on ``b = (B11, B22, B13, B23, B33)`` (zero skew)."""
     hi, hj = H[:, i], H[:, j]
-    return np.array([hi[0] * hj[0], hi[1] * hj[1], hi[2] * hj[0] + hi[0] * hj[2],
-                     hi[2] * hj[1] + hi[1] * hj[2], hi[2] * hj[2]])
+    return np.array(
+        [hi[0] * hj[0], hi[1] * hj[1], hi[2] * hj[0] + hi[0] * hj[2], hi[2] * hj[1] + hi[1] * hj[2], hi[2] * hj[2]]
+    )
 
 
 def _zhang_intrinsics(Hs, xi_all):
@@ -174,18 +180,20 @@ def _zhang_intrinsics(Hs, xi_all):
     if sing[-2] <= 1e-9 * sing[0]:
         raise DegenerateConfigurationError(
             "the planar views do not determine the intrinsics (their planes are parallel or the "
-            "views are too few); tilt the target differently in each view")
+            "views are too few); tilt the target differently in each view"
+        )
     b = Vt[-1]
     if b[0] < 0:
         b = -b
     B11, B22, B13, B23, B33 = b
     cx, cy = -B13 / B11, -B23 / B22
-    lam = B33 - B13 ** 2 / B11 - B23 ** 2 / B22
+    lam = B33 - B13**2 / B11 - B23**2 / B22
     if not (B11 > 0 and B22 > 0 and lam > 0):
         raise DegenerateConfigurationError(
             "Zhang's closed form gives no real focal lengths: the homographies are not consistent "
             "with a zero-skew camera (check the correspondences, or add views at more varied tilts: "
-            "nearly parallel target planes leave the intrinsics undetermined)")
+            "nearly parallel target planes leave the intrinsics undetermined)"
+        )
     Kn = np.array([[np.sqrt(lam / B11), 0, cx], [0, np.sqrt(lam / B22), cy], [0, 0, 1.0]])
     K = np.linalg.solve(Nx, Kn)
     return K / K[2, 2]
@@ -196,8 +204,8 @@ def _extrinsics_from_homography(H, K, c, E):
     M = np.linalg.solve(K, H)
     lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
     r1, r2, T = lam * M[:, 0], lam * M[:, 1], lam * M[:, 2]
-    if T[2] < 0:        # H is known only up to sign: the target must be in front
+    if T[2] < 0:  # H is known only up to sign: the target must be in front
         r1, r2, T = -r1, -r2, -T
     Rp = nearest_rotation(np.column_stack([r1, r2, np.cross(r1, r2)]))
-    R = Rp @ E          # X = Rp E (W - c) + T = R (W - t)
+    R = Rp @ E  # X = Rp E (W - c) + T = R (W - t)
     return R, c - R.T @ T

@@ -31,8 +31,9 @@ def _sample(img, xi, order=1, prefiltered=False):
     """Image values at sub-pixel points ``xi = (col, row)`` of any leading shape (edge values outside)."""
     xi = np.asarray(xi, float)
     coords = np.stack([xi[..., 1].ravel(), xi[..., 0].ravel()])
-    return ndimage.map_coordinates(img, coords, order=order, mode="nearest",
-                                   prefilter=not prefiltered).reshape(xi.shape[:-1])
+    return ndimage.map_coordinates(img, coords, order=order, mode="nearest", prefilter=not prefiltered).reshape(
+        xi.shape[:-1]
+    )
 
 
 def _bilinear(img, xi):

@@ -16,7 +16,7 @@ from ._image import _as_image, _bilinear, _block_mean
 
 __all__ = ["saddle_response"]
 
-_RING_SAMPLES = 32   # even, so that every ring sample has its opposite
+_RING_SAMPLES = 32  # even, so that every ring sample has its opposite
 
 #: Smoothing of the level before the Hessian, level pixels: enough to merge the two
 #: diagonal edge responses of a sharp corner into one saddle, small beside a cell of
@@ -63,6 +63,7 @@ CONTRAST_PERCENTILE = 90
 PRESCREEN_ODD = 2.0
 BALANCE_SLACK = 0.1
 
+
 def saddle_response(image, sigma=1.5):
     """Saddle strength ``max(0, -det H)`` of the Gaussian-smoothed image (step 1 of the detector).
 
@@ -95,8 +96,7 @@ def saddle_response(image, sigma=1.5):
     """
     img = _as_image(image)
     sigma = as_positive_scalar(sigma, "sigma")
-    Hrr, Hrc, Hcc = hessian_matrix(img, sigma=sigma, order="rc", mode="nearest",
-                                   use_gaussian_derivatives=False)
+    Hrr, Hrc, Hcc = hessian_matrix(img, sigma=sigma, order="rc", mode="nearest", use_gaussian_derivatives=False)
     return np.maximum(Hrc * Hrc - Hrr * Hcc, 0.0)
 
 
@@ -117,8 +117,8 @@ def _ring_scores(smooth, xi, radius=RING_RADIUS):
     mean = v.mean(axis=1, keepdims=True)
     even = 0.5 * (v + opposite) - mean
     odd = 0.5 * (v - opposite)
-    contrast = np.sqrt((even ** 2).mean(axis=1))
-    odd_rms = np.sqrt((odd ** 2).mean(axis=1))
+    contrast = np.sqrt((even**2).mean(axis=1))
+    odd_rms = np.sqrt((odd**2).mean(axis=1))
     with np.errstate(divide="ignore", invalid="ignore"):
         odd_ratio = np.where(contrast > 0, odd_rms / contrast, np.inf)
         centre = np.abs(_bilinear(smooth, xi) - mean[:, 0]) / contrast
@@ -132,7 +132,7 @@ def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
     Returns the scores and the shifted points.
     """
     d = RING_SHIFT * np.array([-1.0, 0.0, 1.0])
-    shifts = np.stack(np.meshgrid(d, d), -1).reshape(-1, 2)                 # (9, 2)
+    shifts = np.stack(np.meshgrid(d, d), -1).reshape(-1, 2)  # (9, 2)
     pts = (xi[:, None, :] + shifts[None]).reshape(-1, 2)
     radius = np.repeat(np.broadcast_to(np.asarray(radius, float), (len(xi),)), len(shifts))
     scores = [a.reshape(len(xi), len(shifts)) for a in _ring_scores(smooth, pts, radius)]
@@ -254,12 +254,14 @@ def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
     P = np.stack([cc + dc, rr + dr], axis=-1).astype(float)
     # A cheap first look at the ring, unshifted, drops the clear non-corners.
     odd0, _, bal0, _ = _ring_scores(smooth, P, radius)
-    near = ((odd0 < PRESCREEN_ODD * ODD_MAX) & (bal0 > BALANCE_RANGE[0] - BALANCE_SLACK)
-            & (bal0 < BALANCE_RANGE[1] + BALANCE_SLACK))
+    near = (
+        (odd0 < PRESCREEN_ODD * ODD_MAX)
+        & (bal0 > BALANCE_RANGE[0] - BALANCE_SLACK)
+        & (bal0 < BALANCE_RANGE[1] + BALANCE_SLACK)
+    )
     P = P[near]
     (odd, contrast, balance, centre), _ = _best_ring_scores(smooth, P, radius)
-    good = ((odd < ODD_MAX) & (balance > BALANCE_RANGE[0]) & (balance < BALANCE_RANGE[1])
-            & (centre < CENTRE_MAX))
+    good = (odd < ODD_MAX) & (balance > BALANCE_RANGE[0]) & (balance < BALANCE_RANGE[1]) & (centre < CENTRE_MAX)
     if good.any():
         good &= contrast >= CONTRAST_FRACTION * np.percentile(contrast[good], CONTRAST_PERCENTILE)
     return P[good], contrast[good], odd[good]

@@ -14,8 +14,9 @@ __all__ = ["ellipse_centre_bias", "ellipse_geometry", "EllipseGeometry"]
 
 
 def _batch_shape(**shapes):
-    return broadcast_shape(shapes, what=", on the leading axes of centre and normal, i.e. without "
-                                        "their last axis of length 3")
+    return broadcast_shape(
+        shapes, what=", on the leading axes of centre and normal, i.e. without their last axis of length 3"
+    )
 
 
 def _circle_frame(centre, normal, radius):
@@ -50,15 +51,19 @@ def _check_in_front(camera, centre, u, v, radius):
     behind = np.ravel(zc <= 0)
     if np.any(behind):
         i = int(np.flatnonzero(behind)[0])
-        raise ValueError(f"{head}, but centre has {int(behind.sum())} point(s) at or behind the camera "
-                         f"(X3 <= 0), first at flat index {i} with X3 = {np.ravel(zc)[i]:.6g}")
+        raise ValueError(
+            f"{head}, but centre has {int(behind.sum())} point(s) at or behind the camera "
+            f"(X3 <= 0), first at flat index {i} with X3 = {np.ravel(zc)[i]:.6g}"
+        )
     rim = np.ravel(zc - reach)
     if np.any(rim <= 0):
         i = int(np.argmin(rim))
-        raise ValueError(f"{head}, but radius {np.ravel(radius)[i]:g} is too large for the circle at flat "
-                         f"index {i}: its centre is at X3 = {np.ravel(zc)[i]:.6g} and, tilted by its "
-                         f"normal, its rim reaches X3 = {rim[i]:.6g} (move centre further in front, reduce "
-                         f"radius or turn normal towards the optical axis)")
+        raise ValueError(
+            f"{head}, but radius {np.ravel(radius)[i]:g} is too large for the circle at flat "
+            f"index {i}: its centre is at X3 = {np.ravel(zc)[i]:.6g} and, tilted by its "
+            f"normal, its rim reaches X3 = {rim[i]:.6g} (move centre further in front, reduce "
+            f"radius or turn normal towards the optical axis)"
+        )
 
 
 def ellipse_centre_bias(camera, centre, normal, radius):
@@ -126,8 +131,8 @@ def ellipse_centre_bias(camera, centre, normal, radius):
         return centres - camera.project(centre)
     KR = camera.K @ camera.R
     H = np.einsum("ij,...jk->...ik", KR, np.stack([u, v, centre - camera.t], axis=-1))
-    h3 = H[..., 2, :]                                   # H^T (0, 0, 1)
-    Cinv_h3 = h3 * np.stack([np.ones_like(radius), np.ones_like(radius), -1 / radius ** 2], -1)
+    h3 = H[..., 2, :]  # H^T (0, 0, 1)
+    Cinv_h3 = h3 * np.stack([np.ones_like(radius), np.ones_like(radius), -1 / radius**2], -1)
     e = np.einsum("...ij,...j->...i", H, Cinv_h3)
     ellipse_centre = e[..., :2] / e[..., 2:]
     projected = H[..., :2, 2] / H[..., 2:, 2]
@@ -136,8 +141,9 @@ def ellipse_centre_bias(camera, centre, normal, radius):
 
 def _boundary(camera, centre, u, v, radius, n):
     theta = 2 * np.pi * np.arange(n) / n
-    W = (centre[..., None, :] + radius[..., None, None]
-         * (np.cos(theta)[:, None] * u[..., None, :] + np.sin(theta)[:, None] * v[..., None, :]))
+    W = centre[..., None, :] + radius[..., None, None] * (
+        np.cos(theta)[:, None] * u[..., None, :] + np.sin(theta)[:, None] * v[..., None, :]
+    )
     return camera.project(W)
 
 
@@ -240,7 +246,12 @@ def ellipse_geometry(camera, centre, normal, radius, n=200):
     axes = np.asarray(model.axis_lengths, float)
     angle = float(model.theta) + (0.0 if axes[0] >= axes[1] else np.pi / 2)
     angle = (angle + np.pi / 2) % np.pi - np.pi / 2
-    return EllipseGeometry(boundary=_boundary(camera, c, u, v, r, n), square=camera.project(corners),
-                           projected_centre=projected, ellipse_centre=projected + bias, bias=bias,
-                           axes=np.sort(axes)[::-1], angle=angle)
-
+    return EllipseGeometry(
+        boundary=_boundary(camera, c, u, v, r, n),
+        square=camera.project(corners),
+        projected_centre=projected,
+        ellipse_centre=projected + bias,
+        bias=bias,
+        axes=np.sort(axes)[::-1],
+        angle=angle,
+    )

@@ -89,8 +89,18 @@ class _Miss(Exception):
     """One level or one lattice did not give a board; the message says what was seen."""
 
 
-def find_checkerboard_corners(image, inner_corners, partial=False, *, mask=None, sigma=SMOOTH_SIGMA,
-                              window=None, refine="saddle", refine_sigma=PRESMOOTH_SIGMA, max_seeds=MAX_SEEDS):
+def find_checkerboard_corners(
+    image,
+    inner_corners,
+    partial=False,
+    *,
+    mask=None,
+    sigma=SMOOTH_SIGMA,
+    window=None,
+    refine="saddle",
+    refine_sigma=PRESMOOTH_SIGMA,
+    max_seeds=MAX_SEEDS,
+):
     """Find the inner corners of a checkerboard, sub-pixel, in :func:`~camcourse.targets.checkerboard` order.
 
     §2.2 (Imaging): the ``xi_n`` must be listed in the order of the ``W_n``.
@@ -170,8 +180,10 @@ def find_checkerboard_corners(image, inner_corners, partial=False, *, mask=None,
             return found
     if not seen:
         raise ValueError(f"image {img.shape} is too small to search for a {cols} x {rows} checkerboard")
-    raise ValueError(f"checkerboard not found or only partly visible (expected {cols} x {rows} = {cols * rows} "
-                     f"inner corners): " + "; ".join(seen))
+    raise ValueError(
+        f"checkerboard not found or only partly visible (expected {cols} x {rows} = {cols * rows} "
+        f"inner corners): " + "; ".join(seen)
+    )
 
 
 def _options(img, mask, sigma, window, refine, refine_sigma, max_seeds):
@@ -181,12 +193,18 @@ def _options(img, mask, sigma, window, refine, refine_sigma, max_seeds):
     if mask is not None:
         mask = np.asarray(mask)
         if mask.shape != img.shape or mask.dtype != bool:
-            raise ValueError(f"mask must be a boolean array of the image's shape {img.shape}, got "
-                             f"{mask.dtype} array of shape {mask.shape}")
-    return dict(mask=mask, sigma=as_positive_scalar(sigma, "sigma"),
-                window=None if window is None else as_int_at_least(window, 2, "window"),
-                refine=refine, refine_sigma=as_positive_scalar(refine_sigma, "refine_sigma"),
-                max_seeds=as_int_at_least(max_seeds, 1, "max_seeds"))
+            raise ValueError(
+                f"mask must be a boolean array of the image's shape {img.shape}, got "
+                f"{mask.dtype} array of shape {mask.shape}"
+            )
+    return dict(
+        mask=mask,
+        sigma=as_positive_scalar(sigma, "sigma"),
+        window=None if window is None else as_int_at_least(window, 2, "window"),
+        refine=refine,
+        refine_sigma=as_positive_scalar(refine_sigma, "refine_sigma"),
+        max_seeds=as_int_at_least(max_seeds, 1, "max_seeds"),
+    )
 
 
 def _search_full(img, cols, rows, opts, seen):
@@ -199,11 +217,13 @@ def _search_full(img, cols, rows, opts, seen):
         try:
             # Each complete lattice on the level in turn (another 9 x 6 board on a monitor
             # in the background may come first and fail the refinement).
-            for xi_level, smooth in _detect_on_level(img, f, cols, rows, opts["mask"], opts["sigma"],
-                                                     opts["max_seeds"]):
+            for xi_level, smooth in _detect_on_level(
+                img, f, cols, rows, opts["mask"], opts["sigma"], opts["max_seeds"]
+            ):
                 try:
-                    return _refine_board(img, smooth, f, xi_level, rows, cols, opts["window"], opts["refine"],
-                                         opts["refine_sigma"])
+                    return _refine_board(
+                        img, smooth, f, xi_level, rows, cols, opts["window"], opts["refine"], opts["refine_sigma"]
+                    )
                 except _Miss as miss:
                     seen.append(f"{where}: {miss}")
         except _Miss as miss:
@@ -215,10 +235,10 @@ def _search_partial(img, cols, rows, opts, seen):
     """``(xi, index)`` of the visible part of the board from the first level that indexes it; else None."""
     for f in _levels(img.shape):
         try:
-            xi_level, index, smooth = _detect_partial(img, f, cols, rows, opts["mask"], opts["sigma"],
-                                                      opts["max_seeds"])
-            return _refine_partial(img, smooth, f, xi_level, index, cols, rows, opts["window"],
-                                   opts["refine_sigma"])
+            xi_level, index, smooth = _detect_partial(
+                img, f, cols, rows, opts["mask"], opts["sigma"], opts["max_seeds"]
+            )
+            return _refine_partial(img, smooth, f, xi_level, index, cols, rows, opts["window"], opts["refine_sigma"])
         except _Miss as miss:
             seen.append(f"as a partial view at 1/{f} scale: {miss}")
     return None
@@ -310,15 +330,17 @@ def _complete_board(G, P, contrast, smooth, cols, rows, fillable, radius):
         # lattice ends, so which corner is which is not certain.
         raise _Miss(f"{what}: more than one {cols} x {rows} window fits it (is inner_corners right?)")
     i, j, a, b = wins[0]
-    W = G[i:i + a, j:j + b]
+    W = G[i : i + a, j : j + b]
     ok = W >= 0
     X = np.where(ok[..., None], P[np.maximum(W, 0)], np.nan)
     if not ok.all():
         X = _fill_holes(X, ok, contrast[W[ok]], smooth, radius, what)
     bad, res = lattice._inconsistent(X, np.ones(X.shape[:2], bool))
     if len(bad):
-        raise _Miss(f"{what}; {len(bad)} of its corners disagree with their neighbours "
-                    f"(by up to {np.nanmax(res):.2f} of the spacing)")
+        raise _Miss(
+            f"{what}; {len(bad)} of its corners disagree with their neighbours "
+            f"(by up to {np.nanmax(res):.2f} of the spacing)"
+        )
     return X
 
 
@@ -345,8 +367,10 @@ def _fill_holes(X, ok, contrast, smooth, radius, what):
         good = ~runaway & (odd < HOLE_ODD_MAX) & (con > HOLE_CONTRAST * med)
         if not good.all():
             k = int(np.argmin(good))
-            raise _Miss(f"{what}; the missing corner at lattice position {tuple(holes[k])} is not a "
-                        f"corner (occluded or off the board)")
+            raise _Miss(
+                f"{what}; the missing corner at lattice position {tuple(holes[k])} is not a "
+                f"corner (occluded or off the board)"
+            )
         X[holes[:, 0], holes[:, 1]] = new
         ok[holes[:, 0], holes[:, 1]] = True
     raise _Miss(f"{what}; {int((~ok).sum())} missing corners have too few neighbours to be predicted")
@@ -359,15 +383,27 @@ def _refine_board(img, smooth, f, xi_level, rows, cols, window, refine, refine_s
     xi = _to_full(xi_level, f)
     room = np.floor(np.minimum(xi, np.array(img.shape[::-1]) - 1 - xi).min(axis=1)).astype(int) - 1
     if np.any(room < BORDER_ROOM):
-        raise _Miss(f"{int(np.sum(room < BORDER_ROOM))} of its corners are within {BORDER_ROOM + 1} pixels of "
-                    f"the image border")
+        raise _Miss(
+            f"{int(np.sum(room < BORDER_ROOM))} of its corners are within {BORDER_ROOM + 1} pixels of the image border"
+        )
     if refine == "saddle":
         # The level's estimate is within about a level pixel: a full-resolution move of more
         # than about f pixels is a corner locking onto something else.
-        out = _refine_capped(img, xi, rows, cols, window, refine_sigma, (WINDOW_MIN, WINDOW_MAX),
-                             float(f), "in the final refinement", room)
+        out = _refine_capped(
+            img,
+            xi,
+            rows,
+            cols,
+            window,
+            refine_sigma,
+            (WINDOW_MIN, WINDOW_MAX),
+            float(f),
+            "in the final refinement",
+            room,
+        )
     else:
         from .refinement import _refine_lines
+
         D, height = _directions(xi, rows, cols)
         sp = _spacing(xi.reshape(rows, cols, 2)).ravel()
         out, runaway = _refine_lines(img, xi, D, sp, height, CAP_PIXELS * f + CAP_FRACTION * sp, refine_sigma)
@@ -381,16 +417,19 @@ def _refine_board(img, smooth, f, xi_level, rows, cols, window, refine, refine_s
         D, height = _directions(xi, rows, cols)
         h = _windows(sp) if window is None else np.full(len(k), window)
         h = np.maximum(np.minimum(h, room[k]), 2)
-        out[k], runaway = _refine_saddle(img, xi[k], h, CAP_PIXELS * f + CAP_FRACTION * sp, refine_sigma,
-                                         D[k], height[k])
+        out[k], runaway = _refine_saddle(
+            img, xi[k], h, CAP_PIXELS * f + CAP_FRACTION * sp, refine_sigma, D[k], height[k]
+        )
         bad, res = lattice._inconsistent(out.reshape(rows, cols, 2), np.ones((rows, cols), bool))
         if runaway.any():
             raise _Miss(f"{int(runaway.sum())} corners ran away in the final refinement")
     if len(bad):
         bad = _second_opinion(out.reshape(rows, cols, 2), bad)
     if len(bad):
-        raise _Miss(f"after refinement {len(bad)} corners disagree with their neighbours "
-                    f"(by up to {np.nanmax(res):.2f} of the spacing)")
+        raise _Miss(
+            f"after refinement {len(bad)} corners disagree with their neighbours "
+            f"(by up to {np.nanmax(res):.2f} of the spacing)"
+        )
     return out
 
 
@@ -495,8 +534,9 @@ def _detect_partial(img, f, cols, rows, mask, sigma, max_seeds):
     bad, res = lattice._inconsistent(X, ok)
     unverified = np.isnan(res)
     if np.any(~unverified & (res > lattice.CHECK_TOLERANCE)):
-        raise _Miss(f"{what}; {int(np.sum(res > lattice.CHECK_TOLERANCE))} of its corners disagree with "
-                    f"their neighbours")
+        raise _Miss(
+            f"{what}; {int(np.sum(res > lattice.CHECK_TOLERANCE))} of its corners disagree with their neighbours"
+        )
     drop = np.argwhere(ok)[unverified]
     ok[drop[:, 0], drop[:, 1]] = False
     keep_r, keep_c = ok.any(axis=1), ok.any(axis=0)
@@ -545,12 +585,12 @@ def _index_partial(X, ok, smooth, cols, rows, what):
         raise _Miss(f"{what}; too few complete cells to tell dark from light")
     parity = np.add.outer(np.arange(a - 1), np.arange(b - 1)) % 2
     m0, m1 = np.nanmean(np.where(parity == 0, shade, np.nan)), np.nanmean(np.where(parity == 1, shade, np.nan))
-    dark = 0 if m0 < m1 else 1                          # parity of the dark cells
+    dark = 0 if m0 < m1 else 1  # parity of the dark cells
     mid, amp = 0.5 * (m0 + m1), 0.5 * abs(m1 - m0)
     agree = ((shade < mid) == (parity == dark))[known]
     if not np.isfinite(amp) or amp <= 0 or agree.mean() < PARTIAL_COLOUR_AGREEMENT:
         raise _Miss(f"{what}; its cells do not alternate dark and light")
-    edges = _board_edges(X, ok, smooth, dark, mid, amp)          # top, bottom, left, right
+    edges = _board_edges(X, ok, smooth, dark, mid, amp)  # top, bottom, left, right
     placements = []
     for T in (False, True):
         Y, Yok, E = (X, ok, edges) if not T else (X.transpose(1, 0, 2), ok.T, edges[2:] + edges[:2])
@@ -567,14 +607,18 @@ def _index_partial(X, ok, smooth, cols, rows, what):
                 d = (dk + (A - 2 if fr == -1 else 0) + (B - 2 if fc == -1 else 0)) % 2
                 along = np.nanmean((Z[:, 1:] - Z[:, :-1]).reshape(-1, 2), axis=0)
                 down = np.nanmean((Z[1:] - Z[:-1]).reshape(-1, 2), axis=0)
-                if along[0] * down[1] - along[1] * down[0] <= 0:          # OpenCV's handedness
+                if along[0] * down[1] - along[1] * down[0] <= 0:  # OpenCV's handedness
                     continue
                 for r0 in range(rows - A + 1):
                     for c0 in range(cols - B + 1):
-                        if (d + r0 + c0) % 2:                              # board cell (0, 0) is dark
+                        if (d + r0 + c0) % 2:  # board cell (0, 0) is dark
                             continue
-                        if (top and r0 != 0) or (bottom and r0 + A != rows) or (left and c0 != 0) \
-                                or (right and c0 + B != cols):
+                        if (
+                            (top and r0 != 0)
+                            or (bottom and r0 + A != rows)
+                            or (left and c0 != 0)
+                            or (right and c0 + B != cols)
+                        ):
                             continue
                         r, c = np.mgrid[0:A, 0:B]
                         idx = (r0 + r) * cols + (c0 + c)
@@ -585,6 +629,7 @@ def _index_partial(X, ok, smooth, cols, rows, what):
         raise _Miss(f"{what}; no placement on the {cols} x {rows} board fits its colours and edges")
     n = cols * rows
     first = placements[0][0][ok]
+
     def same(p):
         q = p[ok]
         if np.array_equal(q, first) or np.array_equal(q, n - 1 - first):
@@ -593,9 +638,12 @@ def _index_partial(X, ok, smooth, cols, rows, what):
             r, c = np.divmod(first, cols)
             return any(np.array_equal(q, g) for g in (c * cols + (cols - 1 - r), (cols - 1 - c) * cols + r))
         return False
+
     if not all(same(p) for p, _ in placements):
-        raise _Miss(f"{what}; its place on the board is ambiguous ({len(placements)} placements fit: the "
-                    f"visible part touches no recognisable edge of the board)")
+        raise _Miss(
+            f"{what}; its place on the board is ambiguous ({len(placements)} placements fit: the "
+            f"visible part touches no recognisable edge of the board)"
+        )
     # Equivalent under the board's own symmetry: the rule of full boards (rows top to bottom).
     downs = [d[1] / max(np.linalg.norm(d), 1e-12) for _, d in placements]
     return placements[int(np.argmax(downs))][0]
@@ -618,7 +666,7 @@ def _board_edges(X, ok, smooth, dark, mid, amp):
             continue
         e, inner_row = Y[0], Y[1]
         valid = Yok[0] & Yok[1]
-        y1 = 2 * e - inner_row                         # the board's outer corners, if it ends here
+        y1 = 2 * e - inner_row  # the board's outer corners, if it ends here
         y2 = 3 * e - 2 * inner_row
         pair = valid[:-1] & valid[1:]
         if pair.sum() < 2:
@@ -632,7 +680,7 @@ def _board_edges(X, ok, smooth, dark, mid, amp):
             continue
         j = np.flatnonzero(pair)
         # Lattice cell (0, j) of this side has parity j (row 0); the outer cell is row -1.
-        par = (j - 1) % 2                            # the same on the transposed sides
+        par = (j - 1) % 2  # the same on the transposed sides
         if end == -1:
             n_rows = Yok.shape[0]
             par = (j + n_rows - 1) % 2
@@ -667,7 +715,9 @@ def _refine_partial(img, smooth, f, xi_level, index, cols, rows, window, refine_
         d[sl_b] = np.minimum(d[sl_b], D)
     sp = d.reshape(-1)[index]
     if f > 1:
-        xi_level, run = _refine_saddle(smooth, xi_level, _windows(sp, *LEVEL_WINDOW), CAP_PIXELS + CAP_FRACTION * sp, 0.0)
+        xi_level, run = _refine_saddle(
+            smooth, xi_level, _windows(sp, *LEVEL_WINDOW), CAP_PIXELS + CAP_FRACTION * sp, 0.0
+        )
         xi_level[run] = np.nan
     xi = _to_full(xi_level, f)
     sp = sp * f
@@ -688,8 +738,9 @@ def _refine_partial(img, smooth, f, xi_level, index, cols, rows, window, refine_
     valid[index] = True
     bad, res = lattice._inconsistent(Y.reshape(rows, cols, 2), valid.reshape(rows, cols))
     if np.any(res > lattice.CHECK_TOLERANCE):
-        raise _Miss(f"after refinement {int(np.sum(res > lattice.CHECK_TOLERANCE))} corners disagree with "
-                    f"their neighbours")
+        raise _Miss(
+            f"after refinement {int(np.sum(res > lattice.CHECK_TOLERANCE))} corners disagree with their neighbours"
+        )
     if len(index) < PARTIAL_MIN:
         raise _Miss(f"only {len(index)} corners survive the refinement")
     return out, index

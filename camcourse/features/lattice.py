@@ -58,7 +58,7 @@ def _initial_steps(P, k, tree, smooth, amp):
 
     Returns ``(a, b)`` or None.
     """
-    m = min(INITIAL_NEIGHBOURS + 1, len(P))               # the query returns the seed itself first
+    m = min(INITIAL_NEIGHBOURS + 1, len(P))  # the query returns the seed itself first
     _, nb = tree.query(P[k], m)
     nb = np.atleast_1d(nb)[1:]
     nb = nb[nb < len(P)]
@@ -173,7 +173,7 @@ def _neighbour_predictions(X, valid, targets, radius=CHECK_RADIUS):
     di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
     off = (di != 0) | (dj != 0)
     di, dj = di[off], dj[off]
-    I, J = targets[:, :1] + di, targets[:, 1:] + dj                           # (M, K)
+    I, J = targets[:, :1] + di, targets[:, 1:] + dj  # (M, K)
     inside = (I >= 0) & (I < ni) & (J >= 0) & (J < nj)
     Ic, Jc = np.clip(I, 0, ni - 1), np.clip(J, 0, nj - 1)
     w = (inside & valid[Ic, Jc]).astype(float)
@@ -233,11 +233,11 @@ def _inconsistent(X, valid):
 def _orient(P, G, cols, rows, smooth):
     """Put a complete lattice of corner indices in :func:`checkerboard` order (module docstring rule)."""
     options = []
-    base = [G.T] if G.shape == (rows, cols) else []        # G[i, j]: i runs along a row
+    base = [G.T] if G.shape == (rows, cols) else []  # G[i, j]: i runs along a row
     if G.shape == (cols, rows):
         base.append(G)
     for B in base:
-        B = B.T if B.shape == (cols, rows) else B           # now (rows, cols): B[row, col]
+        B = B.T if B.shape == (cols, rows) else B  # now (rows, cols): B[row, col]
         for fr in (1, -1):
             for fc in (1, -1):
                 options.append(B[::fr, ::fc])
@@ -245,10 +245,10 @@ def _orient(P, G, cols, rows, smooth):
         options += [O.T for O in options]
     keep, downs = [], []
     for O in options:
-        X = P[O]                                                          # (rows, cols, 2)
+        X = P[O]  # (rows, cols, 2)
         along = (X[:, 1:] - X[:, :-1]).mean(axis=(0, 1))
         down = (X[1:] - X[:-1]).mean(axis=(0, 1))
-        if along[0] * down[1] - along[1] * down[0] <= 0:                 # OpenCV's handedness
+        if along[0] * down[1] - along[1] * down[0] <= 0:  # OpenCV's handedness
             continue
         centres = 0.25 * (X[:-1, :-1] + X[1:, 1:] + X[:-1, 1:] + X[1:, :-1])
         shade = _bilinear(smooth, centres)
@@ -269,5 +269,3 @@ def _orient(P, G, cols, rows, smooth):
     tied = np.flatnonzero(contrasts >= best - COLOUR_TIE * spread)
     winner = tied[np.argmax(np.array(downs)[tied])]
     return keep[winner][0]
-
-

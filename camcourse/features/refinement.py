@@ -101,17 +101,17 @@ def _refine(splines, q, h, max_iterations=20, tol=1e-3):
     hmax = int(h.max())
     off = np.arange(-hmax, hmax + 1, dtype=float)
     oc, orow = np.meshgrid(off, off)
-    offsets = np.stack([oc.ravel(), orow.ravel()], axis=-1)                 # (K, 2)
-    inside = np.abs(offsets[None, :, :]).max(axis=-1) <= h[:, None]        # (N, K)
-    w = np.exp(-(offsets ** 2).sum(-1)[None, :] / (2 * (0.5 * h[:, None]) ** 2)) * inside
+    offsets = np.stack([oc.ravel(), orow.ravel()], axis=-1)  # (K, 2)
+    inside = np.abs(offsets[None, :, :]).max(axis=-1) <= h[:, None]  # (N, K)
+    w = np.exp(-(offsets**2).sum(-1)[None, :] / (2 * (0.5 * h[:, None]) ** 2)) * inside
     active = np.ones(len(q), bool)
     for _ in range(max_iterations):
-        p = q[active, None, :] + offsets[None, :, :]                         # (n, K, 2)
+        p = q[active, None, :] + offsets[None, :, :]  # (n, K, 2)
         g = np.stack([_sample(g_col, p, 3, True), _sample(g_row, p, 3, True)], axis=-1)  # (n, K, 2)
         wa = w[active]
         wg = wa[..., None] * g
-        A = np.matmul(wg.transpose(0, 2, 1), g)                             # sum w g g^T
-        b = (wg * (g * p).sum(-1, keepdims=True)).sum(1)                    # sum w g g^T p
+        A = np.matmul(wg.transpose(0, 2, 1), g)  # sum w g g^T
+        b = (wg * (g * p).sum(-1, keepdims=True)).sum(1)  # sum w g g^T p
         det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
         ok = det > 1e-12 * np.maximum(A[:, 0, 0] + A[:, 1, 1], 1e-300) ** 2
         new = q[active].copy()
@@ -127,8 +127,6 @@ def _refine(splines, q, h, max_iterations=20, tol=1e-3):
         if not active.any():
             break
     return q
-
-
 
 
 #: Half-width of the refinement window as a fraction of the corner's distance to its
@@ -177,7 +175,7 @@ def _cubic_weights(t):
     """Cubic B-spline weights ``(n, 4)`` of the coefficients at ``-1, 0, 1, 2`` for fractional parts ``t``."""
     t = t[:, None]
     u = 1.0 - t
-    return np.concatenate([u ** 3, 3 * t ** 3 - 6 * t ** 2 + 4, 3 * u ** 3 - 6 * u ** 2 + 4, t ** 3], axis=1) / 6.0
+    return np.concatenate([u**3, 3 * t**3 - 6 * t**2 + 4, 3 * u**3 - 6 * u**2 + 4, t**3], axis=1) / 6.0
 
 
 def _window_samples(coefT, idx, q, hmax, stride=1):
@@ -194,19 +192,19 @@ def _window_samples(coefT, idx, q, hmax, stride=1):
     ``np.meshgrid(off, off)`` raveled (rows outer, columns inner).
     """
     n, S = len(idx), coefT.shape[1]
-    i0 = np.floor(q).astype(np.intp)                                     # (n, 2)
+    i0 = np.floor(q).astype(np.intp)  # (n, 2)
     wc, wr = _cubic_weights(q[:, 0] - i0[:, 0]), _cubic_weights(q[:, 1] - i0[:, 1])
     m = hmax // stride
     L = 2 * m + 1
-    taps = stride * np.arange(-m, m + 1)[None, :] + np.arange(-1, 3)[:, None]      # (4, L)
+    taps = stride * np.arange(-m, m + 1)[None, :] + np.arange(-1, 3)[:, None]  # (4, L)
     cols = np.clip(i0[:, 0, None, None] + taps, 0, S - 1).reshape(n, 4 * L)
     rows = np.clip(i0[:, 1, None, None] + taps, 0, S - 1).reshape(n, 4 * L)
     lines = np.take(coefT.reshape(-1, *coefT.shape[2:]), idx[:, None] * S + cols, axis=0)
-    lines = lines.reshape(n, 4, L, *coefT.shape[2:])                     # (n, 4, L, S rows, C)
-    bycol = sum(wc[:, b, None, None, None] * lines[:, b] for b in range(4))    # (n, L cols, S rows, C)
+    lines = lines.reshape(n, 4, L, *coefT.shape[2:])  # (n, 4, L, S rows, C)
+    bycol = sum(wc[:, b, None, None, None] * lines[:, b] for b in range(4))  # (n, L cols, S rows, C)
     byrow = np.ascontiguousarray(bycol.transpose(0, 2, 1, 3)).reshape(n * S, L, -1)
     picked = np.take(byrow, np.arange(n)[:, None] * S + rows, axis=0).reshape(n, 4, L, L, -1)
-    out = sum(wr[:, a, None, None, None] * picked[:, a] for a in range(4))      # (n, L rows, L cols, C)
+    out = sum(wr[:, a, None, None, None] * picked[:, a] for a in range(4))  # (n, L rows, L cols, C)
     return out.reshape(n, L * L, -1)
 
 
@@ -248,9 +246,15 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
         out, runaway = np.empty_like(q0), np.zeros(N, bool)
         for st in np.unique(strides):
             k = strides == st
-            out[k], runaway[k] = _refine_saddle(img, q0[k], h[k], cap[k], presmooth,
-                                                None if dirs is None else dirs[k],
-                                                None if height is None else height[k])
+            out[k], runaway[k] = _refine_saddle(
+                img,
+                q0[k],
+                h[k],
+                cap[k],
+                presmooth,
+                None if dirs is None else dirs[k],
+                None if height is None else height[k],
+            )
         return out, runaway
     hmax = int(h.max())
     margin = int(np.ceil(3 * presmooth)) + 2
@@ -267,10 +271,10 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     stride = -(-hmax // WINDOW_SAMPLES)
     off = stride * np.arange(-(hmax // stride), hmax // stride + 1, dtype=float)
     oc, orow = np.meshgrid(off, off)
-    offsets = np.stack([oc.ravel(), orow.ravel()], axis=-1)                  # (K, 2)
+    offsets = np.stack([oc.ravel(), orow.ravel()], axis=-1)  # (K, 2)
     inside = np.abs(offsets[None]).max(axis=-1) <= h[:, None]
-    w = np.exp(-(offsets ** 2).sum(-1)[None] / (2 * (WEIGHT_FRACTION * h[:, None]) ** 2)) * inside
-    q = q0 - base                                                             # patch coordinates
+    w = np.exp(-(offsets**2).sum(-1)[None] / (2 * (WEIGHT_FRACTION * h[:, None]) ** 2)) * inside
+    q = q0 - base  # patch coordinates
     start = q.copy()
     active = np.ones(N, bool)
     runaway = np.zeros(N, bool)
@@ -322,7 +326,7 @@ def _solve_orthogonality(w, gc, gr, p, q):
     wcc, wcr, wrr = (w * gc * gc).sum(1), (w * gc * gr).sum(1), (w * gr * gr).sum(1)
     gp = gc * p[..., 0] + gr * p[..., 1]
     bc, br = (w * gc * gp).sum(1), (w * gr * gp).sum(1)
-    det = wcc * wrr - wcr ** 2
+    det = wcc * wrr - wcr**2
     ok = det > 1e-12 * np.maximum(wcc + wrr, 1e-300) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
         x = np.stack([(wrr * bc - wcr * br) / det, (wcc * br - wcr * bc) / det], -1)
@@ -335,9 +339,9 @@ def _edge_band(g, d, dirs, height):
     cos_min = np.cos(np.radians(90.0 - EDGE_ANGLE))
     keep = np.zeros(g.shape[:2], bool)
     for k in range(2):
-        e = dirs[:, None, k, :]                                               # (n, 1, 2)
-        along = np.abs((g * e).sum(-1)) / gn                                  # |cos| gradient vs edge
-        off = np.abs(d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0])          # distance to the line
+        e = dirs[:, None, k, :]  # (n, 1, 2)
+        along = np.abs((g * e).sum(-1)) / gn  # |cos| gradient vs edge
+        off = np.abs(d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0])  # distance to the line
         keep |= (along < cos_min) & (off < EDGE_BAND * height[:, None])
     return keep
 
@@ -376,8 +380,8 @@ def _refine_lines(img, q, dirs, spacing, height, cap, presmooth=PRESMOOTH_SIGMA)
     if presmooth > 0:
         stack = ndimage.gaussian_filter(stack, (0, presmooth, presmooth), mode="nearest", truncate=3.0)
     t = np.linspace(*LINE_RANGE, LINE_SAMPLES)
-    t = np.concatenate([-t[::-1], t])[None] * spacing[:, None]                # (N, T)
-    s = np.linspace(-1, 1, PROFILE_SAMPLES)[None] * w[:, None]                # (N, S)
+    t = np.concatenate([-t[::-1], t])[None] * spacing[:, None]  # (N, T)
+    s = np.linspace(-1, 1, PROFILE_SAMPLES)[None] * w[:, None]  # (N, S)
     q = q0 - base
     D = dirs.copy()
     for _ in range(LINE_ITERATIONS):
@@ -385,20 +389,21 @@ def _refine_lines(img, q, dirs, spacing, height, cap, presmooth=PRESMOOTH_SIGMA)
         for k in range(2):
             e = D[:, k]
             n = np.stack([-e[:, 1], e[:, 0]], -1)
-            pts = (q[:, None, None] + t[:, :, None, None] * e[:, None, None]
-                   + s[:, None, :, None] * n[:, None, None])                   # (N, T, S, 2)
+            pts = (
+                q[:, None, None] + t[:, :, None, None] * e[:, None, None] + s[:, None, :, None] * n[:, None, None]
+            )  # (N, T, S, 2)
             v = _patch_bilinear(stack, pts.reshape(N, -1, 2)).reshape(pts.shape[:3])
             g = np.gradient(v, axis=2) ** 2
             g = np.maximum(g - g.min(axis=2, keepdims=True), 0)
             sw = g.sum(2)
-            off = (g * s[:, None, :]).sum(2) / np.maximum(sw, 1e-300)          # (N, T)
+            off = (g * s[:, None, :]).sum(2) / np.maximum(sw, 1e-300)  # (N, T)
             P = q[:, None] + t[..., None] * e[:, None] + off[..., None] * n[:, None]
             wt = (sw > 1e-12 * sw.max(axis=1, keepdims=True)).astype(float)
             c = (P * wt[..., None]).sum(1) / np.maximum(wt.sum(1), 1)[:, None]
             d = (P - c[:, None]) * wt[..., None]
             C = np.einsum("nti,ntj->nij", d, d)
             _, vec = np.linalg.eigh(C)
-            lines.append((c, vec[..., -1]))                                   # point, direction
+            lines.append((c, vec[..., -1]))  # point, direction
         (c1, d1), (c2, d2) = lines
         # Intersection: c1 + a d1 = c2 + b d2.
         A = np.stack([d1, -d2], axis=-1)
@@ -407,8 +412,9 @@ def _refine_lines(img, q, dirs, spacing, height, cap, presmooth=PRESMOOTH_SIGMA)
         ab = np.zeros((N, 2))
         ab[ok] = np.linalg.solve(A[ok], (c2 - c1)[ok][..., None])[..., 0]
         new = np.where(ok[:, None], c1 + ab[:, :1] * d1, q)
-        D = np.stack([d1 * np.sign((d1 * D[:, 0]).sum(-1))[:, None],
-                      d2 * np.sign((d2 * D[:, 1]).sum(-1))[:, None]], axis=1)
+        D = np.stack(
+            [d1 * np.sign((d1 * D[:, 0]).sum(-1))[:, None], d2 * np.sign((d2 * D[:, 1]).sum(-1))[:, None]], axis=1
+        )
         q = new
     xi = q + base
     runaway = np.linalg.norm(xi - q0, axis=1) > cap

@@ -57,8 +57,11 @@ def figure_3_distortion_grids(pincushion=PINCUSHION_K, barrel=BARREL_K):
     (3, 16)
     """
     grid = _grid_lines()
-    panels = (("(a) undistorted", None), (f"(b) pincushion k = {tuple(pincushion)}", pincushion),
-              (f"(c) barrel k = {tuple(barrel)}", barrel))
+    panels = (
+        ("(a) undistorted", None),
+        (f"(b) pincushion k = {tuple(pincushion)}", pincushion),
+        (f"(c) barrel k = {tuple(barrel)}", barrel),
+    )
     fig = _figure((6.0, 1.9))
     axes = fig.subplots(1, 3)
     for ax, (title, k) in zip(axes, panels):
@@ -72,7 +75,7 @@ def figure_3_distortion_grids(pincushion=PINCUSHION_K, barrel=BARREL_K):
         ax.set_aspect("equal")
         ax.set_xlim(-1.45, 1.45)
         ax.set_ylim(-1.1, 1.1)
-        ax.invert_yaxis()                  # image rows grow downwards
+        ax.invert_yaxis()  # image rows grow downwards
         ax.axis("off")
         ax.set_title(title, fontsize=_pt(7))
     return fig
@@ -115,8 +118,9 @@ def figure_4_reference_systems(elev=18, azim=-60):
     """
     size = (640, 480)
     w, h = size
-    cam = imaging.look_at([2.4, -2.4, 2.4], [1.0, 0.8, 0.0], up=(0.0, 0.0, 1.0),
-                          pi=((w - 1) / 2, (h - 1) / 2), s=(700.0, 700.0))
+    cam = imaging.look_at(
+        [2.4, -2.4, 2.4], [1.0, 0.8, 0.0], up=(0.0, 0.0, 1.0), pi=((w - 1) / 2, (h - 1) / 2), s=(700.0, 700.0)
+    )
     fig = _figure((6.0, 3.1))
     ax = fig.add_subplot(projection="3d")
 
@@ -169,15 +173,17 @@ def figure_4_reference_systems(elev=18, azim=-60):
     _equal_3d(ax, pts, margin=0.1, zoom=1.9)
     ax.view_init(elev=elev, azim=azim)
     ax.set_axis_off()
-    fig.suptitle("World, camera and image reference systems: X = R (W - t), x = p(X), "
-                 "$\\xi$ = S x + $\\pi$", fontsize=_pt(8))
+    fig.suptitle(
+        "World, camera and image reference systems: X = R (W - t), x = p(X), $\\xi$ = S x + $\\pi$", fontsize=_pt(8)
+    )
     return fig
 
 
 def _frame(ax, origin, rows, length, labels, colour, gid, label_at=1.12):
     for axis, label in zip(rows, labels):
-        ax.quiver(*origin, *(length * axis), color=colour, lw=1.2, arrow_length_ratio=0.15,
-                  gid=f"{gid}-{label.strip('$')}")
+        ax.quiver(
+            *origin, *(length * axis), color=colour, lw=1.2, arrow_length_ratio=0.15, gid=f"{gid}-{label.strip('$')}"
+        )
         ax.text(*(origin + label_at * length * axis), label, color=colour, fontsize=_pt(8), ha="center")
 
 
@@ -221,8 +227,10 @@ def figure_6_targets(image_size=(320, 240)):
     cam_p = imaging.look_at([11.0, 2.8, -11.0], [2.6, 3.0, -2.6], **intr)
     fig = _figure((6.0, 2.45))
     axes = fig.subplots(1, 2)
-    for ax, cam, target, title in ((axes[0], cam_c, circles, "circle grid: features are centres"),
-                                   (axes[1], cam_p, cube, "two-plane checkerboard: cell corners")):
+    for ax, cam, target, title in (
+        (axes[0], cam_c, circles, "circle grid: features are centres"),
+        (axes[1], cam_p, cube, "two-plane checkerboard: cell corners"),
+    ):
         img = imaging.render_target(cam, target, image_size, supersample=3)
         ax.imshow(img, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
         xi = cam.project(target.points)
@@ -290,8 +298,7 @@ def figure_7_ellipse_centre(tilt=1.0, radius=1.0):
         d = length * np.array([np.cos(ang), np.sin(ang)])
         ends = np.stack([g.ellipse_centre - d, g.ellipse_centre + d])
         ax_r.plot(ends[:, 0], ends[:, 1], color="crimson", lw=1.0, ls="--")
-    ax_r.plot(*g.projected_centre, "o", color="tab:blue", ms=4, gid="projected-centre",
-              label="projected centre")
+    ax_r.plot(*g.projected_centre, "o", color="tab:blue", ms=4, gid="projected-centre", label="projected centre")
     ax_r.plot(*g.ellipse_centre, "o", color="crimson", ms=4, gid="ellipse-centre", label="ellipse centre")
     ax_r.invert_yaxis()
     ax_r.legend(fontsize=_pt(6.5), loc="lower left", frameon=False)
@@ -299,6 +306,8 @@ def figure_7_ellipse_centre(tilt=1.0, radius=1.0):
     for ax in (ax_l, ax_r):
         ax.set_aspect("equal")
         ax.axis("off")
-    fig.suptitle(f"The centre of a circle does not project to the centre of its ellipse "
-                 f"(tilt {np.degrees(tilt):.0f}$^\\circ$)", fontsize=_pt(8))
+    fig.suptitle(
+        f"The centre of a circle does not project to the centre of its ellipse (tilt {np.degrees(tilt):.0f}$^\\circ$)",
+        fontsize=_pt(8),
+    )
     return fig

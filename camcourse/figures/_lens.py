@@ -48,11 +48,11 @@ def figure_1a_focusing(focal_length=50.0, f_number=2.0, object_distance=150.0):
     """
     f, n, d = float(focal_length), float(f_number), float(object_distance)
     a = _optics.aperture_diameter(f, n)
-    focus = {1: 2.0 * d, 2: d, 3: 0.7 * d}            # object planes each image plane focuses
+    focus = {1: 2.0 * d, 2: d, 3: 0.7 * d}  # object planes each image plane focuses
     v = {i: _optics.image_distance(f, s) for i, s in focus.items()}
     coc = {i: _optics.circle_of_confusion(f, n, s, d) for i, s in focus.items()}
-    h = 0.2 * d                                         # candle-tip height above the axis
-    tip_image = np.array([v[2], -h * v[2] / d])         # thin lens: image on the chief ray
+    h = 0.2 * d  # candle-tip height above the axis
+    tip_image = np.array([v[2], -h * v[2] / d])  # thin lens: image on the chief ray
 
     fig = _figure((6.0, 2.6))
     ax = fig.add_subplot()
@@ -68,40 +68,61 @@ def figure_1a_focusing(focal_length=50.0, f_number=2.0, object_distance=150.0):
     ax.add_patch(Polygon([edges[0], tip_image, edges[1]], closed=True, fc="orange", ec="none", alpha=0.35))
     for e in edges:
         beyond = tip_image + (tip_image - e) * (x_end - v[2]) / v[2]
-        ax.plot([-d, e[0], tip_image[0], beyond[0]], [h, e[1], tip_image[1], beyond[1]],
-                color="darkorange", lw=1.0)
-    ax.plot([-d, x_end], [h, -h * x_end / d], color="0.4", lw=0.7, ls="--")   # chief ray
+        ax.plot([-d, e[0], tip_image[0], beyond[0]], [h, e[1], tip_image[1], beyond[1]], color="darkorange", lw=1.0)
+    ax.plot([-d, x_end], [h, -h * x_end / d], color="0.4", lw=0.7, ls="--")  # chief ray
 
     # Candle: body, wick, flame (its tip is the imaged point).
     ax.add_patch(Rectangle((-d - 0.04 * d, -0.25 * d), 0.08 * d, 0.25 * d + 0.6 * h, fc="ivory", ec="0.3"))
-    ax.add_patch(Polygon([[-d - 0.025 * d, 0.62 * h], [-d, h], [-d + 0.025 * d, 0.62 * h], [-d, 0.55 * h]],
-                         closed=True, fc="orangered", ec="darkred", lw=0.6))
+    ax.add_patch(
+        Polygon(
+            [[-d - 0.025 * d, 0.62 * h], [-d, h], [-d + 0.025 * d, 0.62 * h], [-d, 0.55 * h]],
+            closed=True,
+            fc="orangered",
+            ec="darkred",
+            lw=0.6,
+        )
+    )
 
     # Lens and aperture stop.
     ax.add_patch(Ellipse((0.0, 0.0), 0.08 * d, 1.5 * a, fc="lightblue", ec="steelblue"))
     stop_x = -0.08 * d
     for sgn in (1, -1):
         ax.plot([stop_x, stop_x], [sgn * a / 2 * 1.02, sgn * 0.85 * a], color="k", lw=3)
-    ax.annotate("", xy=(stop_x - 0.03 * d, a / 2), xytext=(stop_x - 0.03 * d, -a / 2),
-                arrowprops=dict(arrowstyle="<->", lw=0.7))
+    ax.annotate(
+        "", xy=(stop_x - 0.03 * d, a / 2), xytext=(stop_x - 0.03 * d, -a / 2), arrowprops=dict(arrowstyle="<->", lw=0.7)
+    )
     ax.text(stop_x, 0.9 * a, f"aperture a = f/{n:g} = {a:.1f} mm", ha="center", va="bottom", fontsize=_pt(7))
 
     # Image planes 1, 2, 3 and the blur circles they cut.
     top = 0.8 * a
     for i in (1, 2, 3):
         ax.plot([v[i], v[i]], [-top * 1.3, top * 0.7], color="k" if i == 2 else "0.35", lw=1.2)
-        ax.text(v[i], top * 0.75, str(i), ha="center", va="bottom", fontsize=_pt(9),
-                fontweight="bold" if i == 2 else "normal")
+        ax.text(
+            v[i],
+            top * 0.75,
+            str(i),
+            ha="center",
+            va="bottom",
+            fontsize=_pt(9),
+            fontweight="bold" if i == 2 else "normal",
+        )
         centre = -h * v[i] / d
         if coc[i] > 0:
-            seg = ax.plot([v[i], v[i]], [centre - coc[i] / 2, centre + coc[i] / 2], color="crimson", lw=3.5,
-                          solid_capstyle="butt")[0]
+            seg = ax.plot(
+                [v[i], v[i]], [centre - coc[i] / 2, centre + coc[i] / 2], color="crimson", lw=3.5, solid_capstyle="butt"
+            )[0]
             seg.set_gid(f"coc-{i}")
             # Behind the lens the rays diverge past plane 3, so its label goes up by the numeral.
             right = i == 3
-            ax.text(v[i] + (0.03 if right else -0.015) * d, top * 0.75 if right else -top * 1.3,
-                    f"c = {coc[i]:.1f} mm", fontsize=_pt(7), color="crimson", ha="left" if right else "right",
-                    va="bottom")
+            ax.text(
+                v[i] + (0.03 if right else -0.015) * d,
+                top * 0.75 if right else -top * 1.3,
+                f"c = {coc[i]:.1f} mm",
+                fontsize=_pt(7),
+                color="crimson",
+                ha="left" if right else "right",
+                va="bottom",
+            )
     ax.plot(*tip_image, "o", color="crimson", ms=3)
     ax.annotate("", xy=(v[2], -top * 1.6), xytext=(0.0, -top * 1.6), arrowprops=dict(arrowstyle="<->", lw=0.7))
     ax.text(v[2] / 2, -top * 1.65, f"focal distance {v[2]:.0f} mm", ha="center", va="top", fontsize=_pt(7))
@@ -151,9 +172,11 @@ def figure_1bc_aperture_scene(wide=4.2, narrow=29.0, wide_exposure=1 / 8, narrow
         ax.set_title(f"{tag} f/{n:g}, {_exposure_label(t)}", fontsize=_pt(8))
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.suptitle(f"Focused at {focus / 1000:.2f} m; f/{wide:g} to f/{narrow:g}: the aperture area asks "
-                 f"{ratio:.1f}x the exposure, the notes used {narrow_exposure / wide_exposure:.0f}x",
-                 fontsize=_pt(8))
+    fig.suptitle(
+        f"Focused at {focus / 1000:.2f} m; f/{wide:g} to f/{narrow:g}: the aperture area asks "
+        f"{ratio:.1f}x the exposure, the notes used {narrow_exposure / wide_exposure:.0f}x",
+        fontsize=_pt(8),
+    )
     return fig
 
 
@@ -198,11 +221,22 @@ def figure_2_shallow_dof(f_number=2.0, coc_pixels=2.0):
 
     d = np.geomspace(book_depths.min() * 0.8, book_depths.max() * 1.2, 400)
     c_px = _optics.circle_of_confusion(f, f_number, focus, d) / pitch
-    ax_plot.axvspan(near / 1000, far / 1000, color="lightgreen", alpha=0.6,
-                    label=f"depth of field\n{near / 1000:.2f} to {far / 1000:.2f} m")
+    ax_plot.axvspan(
+        near / 1000,
+        far / 1000,
+        color="lightgreen",
+        alpha=0.6,
+        label=f"depth of field\n{near / 1000:.2f} to {far / 1000:.2f} m",
+    )
     ax_plot.plot(d / 1000, c_px, color="k", lw=1.2)
-    ax_plot.plot(book_depths / 1000, _optics.circle_of_confusion(f, f_number, focus, book_depths) / pitch,
-                 "o", ms=3, color="tab:blue", label="books")
+    ax_plot.plot(
+        book_depths / 1000,
+        _optics.circle_of_confusion(f, f_number, focus, book_depths) / pitch,
+        "o",
+        ms=3,
+        color="tab:blue",
+        label="books",
+    )
     ax_plot.axhline(coc_pixels, color="crimson", lw=0.8, ls="--", label=f"c = {coc_pixels:g} px")
     ax_plot.set_xscale("log")
     ticks = [0.5, 1, 2, 4]

@@ -99,8 +99,9 @@ def figure_9_iso_noise(low=(100, 1.0), high=(1600, 1 / 15), rng=SEED):
     flux = (0.05 + 0.95 * luminance) * peak
     frames = [s.capture(flux, t, gen) for s, t in zip(sensors, times)]
     white = max(float(s.expected(peak, t)) - s.black_level for s, t in zip(sensors, times))
-    shown = [sensor.gamma_correct(np.clip((fr - s.black_level) / white, 0.0, 1.0), 2.2)
-             for fr, s in zip(frames, sensors)]
+    shown = [
+        sensor.gamma_correct(np.clip((fr - s.black_level) / white, 0.0, 1.0), 2.2) for fr, s in zip(frames, sensors)
+    ]
     snr = [float(s.snr(0.5 * peak, t)) for s, t in zip(sensors, times)]
 
     fig = _figure((6.0, 4.4))
@@ -149,13 +150,18 @@ def figure_10_sensor_model():
     ax.set_ylim(0, 5.2)
     ax.axis("off")
     y = 2.2
-    boxes = [(2.0, "integrator", f"fill factor {s.fill_factor:g}\n2-D, over pixel area"),
-             (4.6, "sampler", "2-D, at pixel\ncentres"),
-             (9.4, "quantizer", f"{s.bits} bits, gain\n{s.system_gain:g} DN/e$^-$ (ISO {s.iso:g})")]
+    boxes = [
+        (2.0, "integrator", f"fill factor {s.fill_factor:g}\n2-D, over pixel area"),
+        (4.6, "sampler", "2-D, at pixel\ncentres"),
+        (9.4, "quantizer", f"{s.bits} bits, gain\n{s.system_gain:g} DN/e$^-$ (ISO {s.iso:g})"),
+    ]
     w, h = 1.9, 1.0
     for x, name, note in boxes:
-        ax.add_patch(FancyBboxPatch((x - w / 2, y - h / 2), w, h, boxstyle="square,pad=0", fc="white",
-                                    ec="k", lw=1.2, gid=f"box-{name}"))
+        ax.add_patch(
+            FancyBboxPatch(
+                (x - w / 2, y - h / 2), w, h, boxstyle="square,pad=0", fc="white", ec="k", lw=1.2, gid=f"box-{name}"
+            )
+        )
         ax.text(x, y, name, ha="center", va="center", fontsize=_pt(9))
         ax.text(x, y - h / 2 - 0.15, note, ha="center", va="top", fontsize=_pt(6.5), color="0.3")
     adder_x, r = 7.0, 0.38
@@ -164,8 +170,9 @@ def figure_10_sensor_model():
     ax.text(adder_x, y - r - 0.15, "noise adder", ha="center", va="top", fontsize=_pt(6.5), color="0.3")
 
     def arrow(p, q, **kw):
-        ax.add_patch(FancyArrowPatch(p, q, arrowstyle="-|>", mutation_scale=10, lw=1.0, color="k",
-                                     shrinkA=0, shrinkB=0, **kw))
+        ax.add_patch(
+            FancyArrowPatch(p, q, arrowstyle="-|>", mutation_scale=10, lw=1.0, color="k", shrinkA=0, shrinkB=0, **kw)
+        )
 
     x_int, x_smp, x_qnt = (b[0] for b in boxes)
     arrow((-0.35, y), (x_int - w / 2, y))
@@ -176,15 +183,23 @@ def figure_10_sensor_model():
     arrow((x_qnt + w / 2, y), (11.95, y))
     ax.text(11.9, y + 0.12, "pixel\nvalues", fontsize=_pt(7), va="bottom", ha="right")
 
-    sources = [(5.4, "dark current", f"{s.dark_current:g} e$^-$/s"),
-               (7.0, "thermal noise", f"Gaussian, {s.read_noise:g} e$^-$ rms"),
-               (8.6, "shot noise", "Poisson")]
+    sources = [
+        (5.4, "dark current", f"{s.dark_current:g} e$^-$/s"),
+        (7.0, "thermal noise", f"Gaussian, {s.read_noise:g} e$^-$ rms"),
+        (8.6, "shot noise", "Poisson"),
+    ]
     for x, name, note in sources:
         ax.text(x, 4.55, name, ha="center", va="bottom", fontsize=_pt(7.5))
         ax.text(x, 4.5, note, ha="center", va="top", fontsize=_pt(6.5), color="0.3")
         arrow((x, 3.95), (adder_x + (x - adder_x) * 0.18, y + r * 1.05))
-    fig.text(0.5, 0.02, "Noise statistics depend on input brightness and on camera settings (gain, exposure).",
-             ha="center", va="bottom", fontsize=_pt(7))
+    fig.text(
+        0.5,
+        0.02,
+        "Noise statistics depend on input brightness and on camera settings (gain, exposure).",
+        ha="center",
+        va="bottom",
+        fontsize=_pt(7),
+    )
     return fig
 
 
@@ -215,10 +230,9 @@ def figure_11a_beam_splitter():
     ax.set_aspect("equal")
     ax.set_axis_off()
     # The prism block; its two coated (dichroic) surfaces meet at the top in a roof.
-    ax.add_patch(Polygon([[2, 0], [6, 0], [6, 4], [2, 4]], closed=True, facecolor="#e8f1fb",
-                         edgecolor="0.3", lw=1.2))
-    ax.plot([2, 4], [1, 3], color="tab:blue", lw=2.5, gid="blue-dichroic")   # "/" sends blue up
-    ax.plot([4, 6], [3, 1], color="tab:red", lw=2.5, gid="red-dichroic")     # "\\" sends red down
+    ax.add_patch(Polygon([[2, 0], [6, 0], [6, 4], [2, 4]], closed=True, facecolor="#e8f1fb", edgecolor="0.3", lw=1.2))
+    ax.plot([2, 4], [1, 3], color="tab:blue", lw=2.5, gid="blue-dichroic")  # "/" sends blue up
+    ax.plot([4, 6], [3, 1], color="tab:red", lw=2.5, gid="red-dichroic")  # "\\" sends red down
     arrow = dict(arrowstyle="-|>", mutation_scale=14, lw=2.2)
     line = dict(arrowstyle="-", lw=2.2)
     ax.add_patch(FancyArrowPatch((-0.6, 2.0), (3.0, 2.0), color="0.45", **line))
@@ -228,9 +242,11 @@ def figure_11a_beam_splitter():
     ax.add_patch(FancyArrowPatch((3.0, 2.0), (5.0, 2.0), color="tab:olive", **line))
     ax.add_patch(FancyArrowPatch((5.0, 2.0), (5.0, -0.7), color="tab:red", **arrow))
     ax.add_patch(FancyArrowPatch((5.0, 2.0), (7.0, 2.0), color="tab:green", **arrow))
-    sensors = [((2.2, 4.75), (1.6, 0.22), "tab:blue", "blue sensor", (3.0, 5.15)),
-               ((4.2, -0.97), (1.6, 0.22), "tab:red", "red sensor", (5.0, -1.35)),
-               ((7.05, 1.2), (0.22, 1.6), "tab:green", "green sensor", (7.45, 2.0))]
+    sensors = [
+        ((2.2, 4.75), (1.6, 0.22), "tab:blue", "blue sensor", (3.0, 5.15)),
+        ((4.2, -0.97), (1.6, 0.22), "tab:red", "red sensor", (5.0, -1.35)),
+        ((7.05, 1.2), (0.22, 1.6), "tab:green", "green sensor", (7.45, 2.0)),
+    ]
     for xy, (w, h), colour, label, at in sensors:
         ax.add_patch(Rectangle(xy, w, h, facecolor=colour, edgecolor="k", lw=0.8, gid=label))
         ax.text(*at, label, fontsize=_pt(8), ha="center" if w > h else "left", va="center")
@@ -239,8 +255,7 @@ def figure_11a_beam_splitter():
     ax.text(3.1, 2.15, "red + green", fontsize=_pt(6), color="tab:olive", ha="left", va="bottom")
     ax.set_xlim(-0.8, 9.4)
     ax.set_ylim(-1.6, 5.4)
-    fig.suptitle("A 3-sensor beam splitter: every pixel position is seen in all three bands",
-                 fontsize=_pt(8))
+    fig.suptitle("A 3-sensor beam splitter: every pixel position is seen in all three bands", fontsize=_pt(8))
     return fig
 
 
@@ -282,7 +297,7 @@ def figure_11b_bayer(shape=(8, 8), pattern="RGGB"):
     names = ("red", "green", "blue")
     for c in range(3):
         axc = fig.add_subplot(grid[c + 1])
-        layer = np.where(masks[..., c:c + 1], _FILTER_RGB[c], 1.0)
+        layer = np.where(masks[..., c : c + 1], _FILTER_RGB[c], 1.0)
         axc.imshow(layer, interpolation="nearest")
         frac = masks[..., c].mean()
         axc.set_title(f"{names[c]}: {frac:.0%}", fontsize=_pt(8))

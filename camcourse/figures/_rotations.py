@@ -54,7 +54,7 @@ def half_open_ball_samples(n_sphere=1200, n_equator=72):
     n_sphere = as_int_in_range(n_sphere, "n_sphere", 1, 1_000_000)
     n_equator = as_int_in_range(n_equator, "n_equator", 1, 1_000_000)
     sphere = _fibonacci_sphere(n_sphere, np.pi)
-    t = (np.arange(n_equator) + 0.5) * (2 * np.pi / n_equator)      # avoids the poles exactly
+    t = (np.arange(n_equator) + 0.5) * (2 * np.pi / n_equator)  # avoids the poles exactly
     equator = np.column_stack([np.zeros(n_equator), np.pi * np.cos(t), np.pi * np.sin(t)])
     poles = np.array([[0.0, 0.0, np.pi], [0.0, 0.0, -np.pi]])
     out = {}
@@ -157,8 +157,16 @@ def rodrigues_vectors(r, p):
     b = p - a
     c = np.cross(u, p)
     b_rot = b * np.cos(theta) + c * np.sin(theta)
-    return {"u": u, "a": a, "b": b, "c": c, "b_rot": b_rot, "p": p, "p_rot": a + b_rot,
-            "p_rot_rodrigues": _rotation.rotvec_to_matrix(r) @ p}
+    return {
+        "u": u,
+        "a": a,
+        "b": b,
+        "c": c,
+        "b_rot": b_rot,
+        "p": p,
+        "p_rot": a + b_rot,
+        "p_rot_rodrigues": _rotation.rotvec_to_matrix(r) @ p,
+    }
 
 
 def _equal_foreshortening_view(u, b, c, tilt=np.radians(55)):
@@ -221,8 +229,7 @@ def figure_13_rodrigues_vectors(r=(0.31, 0.18, 0.99), p=(1.2, -0.6, 1.0)):
         d = end - start
         head = 0.12 * d / np.linalg.norm(d)
         ax.quiver(*(end - head), *head, color=colour, lw=lw, arrow_length_ratio=1.0)
-        ax.text(*(start + at * d + np.asarray(offset)), label, color=colour, fontsize=_pt(10),
-                ha="center", va="center")
+        ax.text(*(start + at * d + np.asarray(offset)), label, color=colour, fontsize=_pt(10), ha="center", va="center")
 
     axis_len = 1.25 * max(np.linalg.norm(a), 1.0)
     ax.plot(*np.stack([-0.3 * v["u"], axis_len * v["u"]]).T, color="0.6", lw=0.8, ls="-.")
@@ -245,8 +252,11 @@ def figure_13_rodrigues_vectors(r=(0.31, 0.18, 0.99), p=(1.2, -0.6, 1.0)):
     pts = np.vstack([o, circle, v["p"], v["p_rot"], axis_len * v["u"]])
     _equal_3d(ax, pts, margin=0.05, zoom=1.3)
     ax.view_init(*_equal_foreshortening_view(v["u"], v["b"], v["c"]))
-    ax.set_proj_type("ortho")          # perspective would shorten the farther of b and c again
+    ax.set_proj_type("ortho")  # perspective would shorten the farther of b and c again
     ax.set_axis_off()
-    fig.suptitle(f"Rodrigues: $\\mathbf{{p}}' = \\mathbf{{a}} + \\mathbf{{b}}\\cos\\theta + "
-                 f"\\mathbf{{c}}\\sin\\theta$, $\\theta$ = {np.degrees(theta):.0f}$^\\circ$", fontsize=_pt(9))
+    fig.suptitle(
+        f"Rodrigues: $\\mathbf{{p}}' = \\mathbf{{a}} + \\mathbf{{b}}\\cos\\theta + "
+        f"\\mathbf{{c}}\\sin\\theta$, $\\theta$ = {np.degrees(theta):.0f}$^\\circ$",
+        fontsize=_pt(9),
+    )
     return fig

@@ -29,7 +29,7 @@ def _bookshelf_scene(shape=(150, 240), near=400.0, far=4000.0, rng=SEED):
     return _scenes.bookshelf(shape, near, far, seed=rng)
 
 
-_SCENE_FOCAL_LENGTH = 50.0   # mm
+_SCENE_FOCAL_LENGTH = 50.0  # mm
 
 
 def _render_scene(f_number, focus_distance, scene):

@@ -35,7 +35,7 @@ def _set_limit(which, value):
 
 def main(argv):
     split = argv.index("--")
-    opts, cmd = argv[:split], argv[split + 1:]
+    opts, cmd = argv[:split], argv[split + 1 :]
     args = dict(zip(opts[0::2], opts[1::2]))
     _set_limit(resource.RLIMIT_AS, int(args["--memory"]))
     _set_limit(resource.RLIMIT_FSIZE, int(args["--fsize"]))

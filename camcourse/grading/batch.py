@@ -64,8 +64,17 @@ from .state import GraderState, StateError
 from .static import analyze_notebook, forbidden_reasons, review_reasons
 from .submissions import Submission, collect_submissions, guess_exercise, written_answers
 
-__all__ = ["QuestionGrade", "SubmissionGrade", "GradeResults", "grade_submissions", "grade_main", "collect_submissions",
-           "feedback_markdown", "csv_safe", "is_degenerate"]
+__all__ = [
+    "QuestionGrade",
+    "SubmissionGrade",
+    "GradeResults",
+    "grade_submissions",
+    "grade_main",
+    "collect_submissions",
+    "feedback_markdown",
+    "csv_safe",
+    "is_degenerate",
+]
 
 
 class GradeResults(dict):
@@ -83,6 +92,7 @@ class Terminated(KeyboardInterrupt):
 # One submission
 # ---------------------------------------------------------------------------
 
+
 def _read_notebook(sub: Submission, grade: SubmissionGrade):
     """The parsed notebook and its exercise, or ``None`` with ``grade`` made final (status and reason)."""
     import nbformat
@@ -94,14 +104,18 @@ def _read_notebook(sub: Submission, grade: SubmissionGrade):
             raise ValueError("no cells")
     except Exception as exc:
         grade.status = "invalid notebook"
-        grade.notes.append(f"the file is not a readable Jupyter notebook ({type(exc).__name__}: "
-                           f"{' '.join(str(exc).split())[:200]}); nothing could be graded")
+        grade.notes.append(
+            f"the file is not a readable Jupyter notebook ({type(exc).__name__}: "
+            f"{' '.join(str(exc).split())[:200]}); nothing could be graded"
+        )
         return None
     exercise = guess_exercise(nb)
     if exercise is None:
         grade.status = "unknown exercise"
-        grade.notes.append("the notebook does not say which exercise it answers (no camcourse metadata "
-                           "and no recognizable check(...) calls)")
+        grade.notes.append(
+            "the notebook does not say which exercise it answers (no camcourse metadata "
+            "and no recognizable check(...) calls)"
+        )
         return None
     grade.exercise = exercise
     return nb
@@ -109,15 +123,17 @@ def _read_notebook(sub: Submission, grade: SubmissionGrade):
 
 def _prepare(sub: Submission, secret: bytes):
     """Parse and check a submission; returns (grade, prepared) with prepared None for a final grade."""
-    grade = SubmissionGrade(sub.student, sub.sha256, source=sub.source, submitted=sub.submitted,
-                            late_flag=sub.late_flag)
+    grade = SubmissionGrade(
+        sub.student, sub.sha256, source=sub.source, submitted=sub.submitted, late_flag=sub.late_flag
+    )
     nb = _read_notebook(sub, grade)
     if nb is None:
         return grade, None
     exercise = grade.exercise
     questions = questions_for(exercise)
-    cases = {q.id: q.cases(hidden=True, seed=GraderState.derive_seed(secret, sub.student, exercise, q.id))
-             for q in questions}
+    cases = {
+        q.id: q.cases(hidden=True, seed=GraderState.derive_seed(secret, sub.student, exercise, q.id)) for q in questions
+    }
     # Every expected output exists before the kernel starts: nothing the kernel does can change it.
     expected = {q.id: expected_outputs(q, cases[q.id]) for q in questions}
     findings, problems = analyze_notebook(nb)
@@ -128,7 +144,7 @@ def _prepare(sub: Submission, secret: bytes):
         from .copycheck import copy_flags
 
         grade.review += ["copy check: " + f for f in copy_flags(nb, questions)]
-    except Exception as exc:      # pragma: no cover - a flag is never worth a lost grade
+    except Exception as exc:  # pragma: no cover - a flag is never worth a lost grade
         grade.notes.append(f"(the copy check could not run: {type(exc).__name__})")
     grade.written = written_answers(nb)
     # Cells never need outputs or widget state to run; dropping them keeps the kernel's input small.
@@ -154,18 +170,23 @@ def _stop_status(grade: SubmissionGrade, report, keep_going: bool) -> None:
     elif report.stopped_at:
         index, reason = report.stopped_at
         grade.status = f"incomplete: cell {int(index) + 1} {reason}"
-        grade.notes.append(f"cell {int(index) + 1} {reason}: " + (
-            "the cells after it were run anyway (--keep-going)" if keep_going else
-            "the notebook was graded as it stood before that cell (later cells were not run), "
-            "as Restart & Run All would show"))
+        grade.notes.append(
+            f"cell {int(index) + 1} {reason}: "
+            + (
+                "the cells after it were run anyway (--keep-going)"
+                if keep_going
+                else "the notebook was graded as it stood before that cell (later cells were not run), "
+                "as Restart & Run All would show"
+            )
+        )
 
 
-def _grade_one(sub, prepared, grade, limits, aborted, tmp_root, mode=None, keep_going=False,
-               clean=None) -> SubmissionGrade:
+def _grade_one(
+    sub, prepared, grade, limits, aborted, tmp_root, mode=None, keep_going=False, clean=None
+) -> SubmissionGrade:
     nb, questions, cases, expected, static = prepared
     clean = clean or (lambda text, student=None: " ".join(str(text).split())[:TEXT_LIMIT])
-    tmp = Path(tempfile.mkdtemp(prefix=f"k{hashlib.sha256(sub.student.encode()).hexdigest()[:6]}-",
-                                dir=tmp_root))
+    tmp = Path(tempfile.mkdtemp(prefix=f"k{hashlib.sha256(sub.student.encode()).hexdigest()[:6]}-", dir=tmp_root))
     try:
         # Questions zeroed statically are still run (their outputs are ignored), so that the
         # notebook's behaviour is reported in full.
@@ -178,12 +199,17 @@ def _grade_one(sub, prepared, grade, limits, aborted, tmp_root, mode=None, keep_
         grade.status = "not run"
     _stop_status(grade, report, keep_going)
     if report.output_bytes > 2**20:
-        grade.notes.append(f"the notebook printed {report.output_bytes / 2**20:.1f} MB of output "
-                           "(ignored by the grader)")
+        grade.notes.append(
+            f"the notebook printed {report.output_bytes / 2**20:.1f} MB of output (ignored by the grader)"
+        )
     if report.kernels > 1:
         grade.notes.append(f"{report.kernels} kernels were needed (a fresh one after each death)")
-    grade.questions = [judge_question(q, cases[q.id], expected[q.id], report.runs.get(q.id), static[q.id],
-                                      lambda t: clean(t, sub.student)) for q in questions]
+    grade.questions = [
+        judge_question(
+            q, cases[q.id], expected[q.id], report.runs.get(q.id), static[q.id], lambda t: clean(t, sub.student)
+        )
+        for q in questions
+    ]
     return grade
 
 
@@ -191,19 +217,23 @@ def _grade_one(sub, prepared, grade, limits, aborted, tmp_root, mode=None, keep_
 # The batch
 # ---------------------------------------------------------------------------
 
+
 def _default_secret(seed):
     return hashlib.sha256(f"camcourse fixed seed {int(seed)}".encode()).digest()
 
 
 def _check_options(jobs, timeout, memory_gb, late_penalty, deadlines, flags: dict) -> tuple:
     """The numeric options checked (``(jobs, timeout, memory_gb, late_penalty)``), before any grading."""
-    checked = (v.as_int_at_least(jobs, 1, "jobs"), v.as_positive_scalar(timeout, "timeout"),
-               v.as_positive_scalar(memory_gb, "memory_gb"),
-               v.as_scalar_in_range(late_penalty, "late_penalty (percent per day)", 0, 100))
+    checked = (
+        v.as_int_at_least(jobs, 1, "jobs"),
+        v.as_positive_scalar(timeout, "timeout"),
+        v.as_positive_scalar(memory_gb, "memory_gb"),
+        v.as_scalar_in_range(late_penalty, "late_penalty (percent per day)", 0, 100),
+    )
     for name, value in flags.items():
         v.as_bool(value, name)
     if deadlines:
-        load_policy(None, deadlines)        # a malformed deadline fails before any grading
+        load_policy(None, deadlines)  # a malformed deadline fails before any grading
     return checked
 
 
@@ -235,15 +265,20 @@ def _still_to_grade(state: GraderState, subs, force: bool, say) -> tuple:
     """``(records, todo)``: the state's signed records, and the submissions no final record covers."""
     records, rejected = _signed_records(state)
     if rejected:
-        say(f"ignored {rejected} result file(s) in {state.root} not signed by this grader; "
-            "those submissions are graded again")
-    done = {(r["student"], r.get("sha256")) for r in records if r.get("status") in FINAL_STATUSES
-            or str(r.get("status", "")).startswith("incomplete:")}
+        say(
+            f"ignored {rejected} result file(s) in {state.root} not signed by this grader; "
+            "those submissions are graded again"
+        )
+    done = {
+        (r["student"], r.get("sha256"))
+        for r in records
+        if r.get("status") in FINAL_STATUSES or str(r.get("status", "")).startswith("incomplete:")
+    }
     return records, [s for s in subs if force or (s.student, s.sha256) not in done]
 
 
 def _select_mode(allow_unsafe: bool, say):
-    mode = sandbox.select_mode(allow_unsafe)      # raises with a clear message
+    mode = sandbox.select_mode(allow_unsafe)  # raises with a clear message
     say(mode.summary)
     if mode.warning:
         say(mode.warning)
@@ -255,7 +290,7 @@ def _prepare_all(todo, secret: bytes, run_id: str, mode_name: str) -> list:
     for sub in todo:
         try:
             grade, prep = _prepare(sub, secret)
-        except Exception as exc:      # a grader bug must not lose the rest of the batch
+        except Exception as exc:  # a grader bug must not lose the rest of the batch
             grade, prep = SubmissionGrade(sub.student, sub.sha256, status="grader error", source=sub.source), None
             grade.notes.append(f"internal grader error: {type(exc).__name__}: {exc}")
         grade.run_id, grade.mode = run_id, mode_name
@@ -273,8 +308,9 @@ def _one_per_exercise(prepared: list) -> list:
             other = by_key[key]
             keep, drop = (item, other) if (sub.submitted or "") >= (other[0].submitted or "") else (other, item)
             by_key[key] = keep
-            keep[1].notes.append(f"{drop[0].path.name} was also submitted for this exercise; "
-                                 f"the newer {keep[0].path.name} was graded")
+            keep[1].notes.append(
+                f"{drop[0].path.name} was also submitted for this exercise; the newer {keep[0].path.name} was graded"
+            )
         else:
             by_key.setdefault(key if grade.exercise else (grade.student, str(sub.path)), item)
     return list(by_key.values())
@@ -305,8 +341,7 @@ class _Batch:
         limits = settings.limits
         # Inside a sandbox everything a kernel starts dies with its PID namespace; killing by uid
         # is only for unsandboxed kernels (it would also hit other batches' kernels of that uid).
-        self.dropping = (limits.user is not None and not settings.mode.sandboxed
-                         and sandbox.can_drop_privileges())
+        self.dropping = limits.user is not None and not settings.mode.sandboxed and sandbox.can_drop_privileges()
         self.slots = queue.SimpleQueue()
         for slot in range(settings.jobs):
             self.slots.put(slot)
@@ -320,8 +355,7 @@ class _Batch:
         slot = self.slots.get()
         slot_limits = dataclasses.replace(s.limits, user=sandbox.slot_user(s.limits.user, slot))
         try:
-            grade = _grade_one(sub, prep, grade, slot_limits, self.aborted, s.tmp_root, s.mode, s.keep_going,
-                               s.redact)
+            grade = _grade_one(sub, prep, grade, slot_limits, self.aborted, s.tmp_root, s.mode, s.keep_going, s.redact)
         finally:
             if self.dropping:
                 sandbox.kill_user_processes(slot_limits.user)
@@ -332,8 +366,11 @@ class _Batch:
     def record(self, grade: SubmissionGrade) -> None:
         # A changed file of the same student replaces what that file gave before.
         for key, r in list(self.current.items()):
-            if r["student"] == grade.student and r.get("source") == grade.source and \
-                    (r.get("exercise") or "") != (grade.exercise or ""):
+            if (
+                r["student"] == grade.student
+                and r.get("source") == grade.source
+                and (r.get("exercise") or "") != (grade.exercise or "")
+            ):
                 self.state.delete(r["student"], r.get("exercise") or "")
                 del self.current[key]
         rec = self.state.save(grade.record())
@@ -351,7 +388,7 @@ class _Batch:
                 sub, pre_grade, _ = futures[fut]
                 try:
                     grade = fut.result()
-                except Exception as exc:    # a grader bug must not lose the rest of the batch
+                except Exception as exc:  # a grader bug must not lose the rest of the batch
                     grade = pre_grade
                     grade.status = "grader error"
                     grade.notes.append(f"internal grader error: {type(exc).__name__}: {exc}")
@@ -372,12 +409,31 @@ def _on_sigterm(signum, frame):
     raise Terminated
 
 
-def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeout: float = 60.0,
-                      memory_gb: float = 2.0, progress: bool = True, seed: int | None = None,
-                      budget: float | None = None, state=None, only=None, force: bool = False,
-                      keep_going: bool = False, allow_unsafe: bool = True, roster=None,
-                      deadlines=None, late_penalty: float = 10.0, review_dir=None, gradebook=None,
-                      canvas=None, outdir=None, log=None) -> dict:
+def grade_submissions(
+    paths,
+    output=None,
+    feedback=None,
+    *,
+    jobs: int = 1,
+    timeout: float = 60.0,
+    memory_gb: float = 2.0,
+    progress: bool = True,
+    seed: int | None = None,
+    budget: float | None = None,
+    state=None,
+    only=None,
+    force: bool = False,
+    keep_going: bool = False,
+    allow_unsafe: bool = True,
+    roster=None,
+    deadlines=None,
+    late_penalty: float = 10.0,
+    review_dir=None,
+    gradebook=None,
+    canvas=None,
+    outdir=None,
+    log=None,
+) -> dict:
     """Grade notebooks; write the grades CSV, feedback, review files and gradebook from the signed state.
 
     Parameters
@@ -428,8 +484,13 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
 
     say = log or (lambda msg: tqdm.write(msg, file=sys.stderr))
     jobs, timeout, memory_gb, late_penalty = _check_options(
-        jobs, timeout, memory_gb, late_penalty, deadlines,
-        {"progress": progress, "force": force, "keep_going": keep_going, "allow_unsafe": allow_unsafe})
+        jobs,
+        timeout,
+        memory_gb,
+        late_penalty,
+        deadlines,
+        {"progress": progress, "force": force, "keep_going": keep_going, "allow_unsafe": allow_unsafe},
+    )
     if budget is not None:
         budget = v.as_positive_scalar(budget, "budget")
     output = Path(output).absolute() if output else None
@@ -440,8 +501,9 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
     mode = _select_mode(allow_unsafe, say)
 
     records, todo = _still_to_grade(state, subs, force, say)
-    bar = tqdm(total=len(todo), disable=not progress, unit="notebook", desc="grading",
-               file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(
+        total=len(todo), disable=not progress, unit="notebook", desc="grading", file=sys.stderr, dynamic_ncols=True
+    )
     if len(todo) < len(subs):
         say(f"skipping {len(subs) - len(todo)} submission(s) already graded (recorded in {state.root})")
     run_id, secret = state.new_run() if todo else ("", b"")
@@ -452,9 +514,10 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
     bar.refresh()
 
     tmp_root = tempfile.mkdtemp(prefix="cg-")
-    os.chmod(tmp_root, 0o711)    # kernels running as another user must reach their own folder
-    redact = Redactor(everyone, [state.root, outdir, feedback_dir, review_dir]
-                      + [str(Path(p).absolute()) for p in paths])
+    os.chmod(tmp_root, 0o711)  # kernels running as another user must reach their own folder
+    redact = Redactor(
+        everyone, [state.root, outdir, feedback_dir, review_dir] + [str(Path(p).absolute()) for p in paths]
+    )
     limits = sandbox.KernelLimits(timeout=float(timeout), memory=int(memory_gb * 2**30), budget=budget)
     settings = _BatchSettings(limits, mode, keep_going, jobs, redact, tmp_root)
     out = ReportWriter(output, outdir, feedback_dir)
@@ -473,17 +536,27 @@ def grade_submissions(paths, output=None, feedback=None, *, jobs: int = 1, timeo
         out.render(final)
         bar.close()
         shutil.rmtree(tmp_root, ignore_errors=True)
-    summary = render_gradebook(final, outdir=outdir, roster=roster, deadlines=deadlines,
-                               late_penalty=late_penalty, review_dir=review_dir, gradebook=gradebook,
-                               canvas=canvas, state=state, say=say,
-                               submitted_students={s.student for s in everyone})
+    summary = render_gradebook(
+        final,
+        outdir=outdir,
+        roster=roster,
+        deadlines=deadlines,
+        late_penalty=late_penalty,
+        review_dir=review_dir,
+        gradebook=gradebook,
+        canvas=canvas,
+        state=state,
+        say=say,
+        submitted_students={s.student for s in everyone},
+    )
     return _results(batch, out, summary)
 
 
 def _results(batch: _Batch, out: ReportWriter, summary: dict) -> GradeResults:
     results = batch.results
     results.outputs = sorted(map(str, out.written)) + [
-        str(summary[k]) for k in ("gradebook", "long", "canvas") if k in summary]
+        str(summary[k]) for k in ("gradebook", "long", "canvas") if k in summary
+    ]
     results.missing = summary["missing"]
     return results
 
@@ -495,14 +568,23 @@ def _grade_arguments(args) -> dict:
         ex, sep, when = spec.rpartition("=") if "=" in spec else ("", "", spec)
         deadlines[ex or "*"] = when
     return dict(
-        jobs=args.jobs, timeout=args.timeout,
-        memory_gb=args.memory_gb, progress=not args.no_progress, seed=getattr(args, "seed", None),
-        state=getattr(args, "state", None), only=getattr(args, "only", None),
-        force=getattr(args, "force", False), keep_going=getattr(args, "keep_going", False),
-        allow_unsafe=getattr(args, "unsafe_no_sandbox", False), roster=getattr(args, "roster", None),
-        deadlines=deadlines or None, late_penalty=getattr(args, "late_penalty", 10.0),
-        review_dir=getattr(args, "review_dir", None), gradebook=getattr(args, "gradebook", None),
-        canvas=getattr(args, "canvas", None))
+        jobs=args.jobs,
+        timeout=args.timeout,
+        memory_gb=args.memory_gb,
+        progress=not args.no_progress,
+        seed=getattr(args, "seed", None),
+        state=getattr(args, "state", None),
+        only=getattr(args, "only", None),
+        force=getattr(args, "force", False),
+        keep_going=getattr(args, "keep_going", False),
+        allow_unsafe=getattr(args, "unsafe_no_sandbox", False),
+        roster=getattr(args, "roster", None),
+        deadlines=deadlines or None,
+        late_penalty=getattr(args, "late_penalty", 10.0),
+        review_dir=getattr(args, "review_dir", None),
+        gradebook=getattr(args, "gradebook", None),
+        canvas=getattr(args, "canvas", None),
+    )
 
 
 def grade_main(args) -> int:
@@ -512,7 +594,7 @@ def grade_main(args) -> int:
     except (ValueError, StateError) as exc:
         print(f"camcourse grade: error: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:        # no sandbox could be built (see --unsafe-no-sandbox)
+    except RuntimeError as exc:  # no sandbox could be built (see --unsafe-no-sandbox)
         print(f"camcourse grade: error: {exc}", file=sys.stderr)
         return 2
     except Terminated:
@@ -527,7 +609,6 @@ def grade_main(args) -> int:
             print(f"  {name}: {status}")
     flagged = sorted(k for k, g in results.items() if g.review)
     if flagged:
-        print(f"{len(flagged)} flagged for review (see the review column and their feedback): "
-              + ", ".join(flagged))
+        print(f"{len(flagged)} flagged for review (see the review column and their feedback): " + ", ".join(flagged))
     # A grader error is the grader's fault, not the student's: a script (or CI) must notice.
     return 1 if any(status == "grader error" for _, status in bad) else 0

@@ -20,8 +20,10 @@ from .registry import OutputFormatError, canonical_id, get_question, normalize_o
 
 __all__ = ["check", "run_checks", "CheckResult"]
 
-HIDDEN_NOTE = ("These were the public checks only: at grading time hidden checks run your function on "
-               "other inputs (edge cases included), so passing here does not guarantee full marks.")
+HIDDEN_NOTE = (
+    "These were the public checks only: at grading time hidden checks run your function on "
+    "other inputs (edge cases included), so passing here does not guarantee full marks."
+)
 
 
 @dataclass
@@ -64,9 +66,9 @@ class CheckResult:
     question_id: str
     passed: int
     total: int
-    failures: list = field(default_factory=list)    # (case label, message)
+    failures: list = field(default_factory=list)  # (case label, message)
     seconds: float = 0.0
-    format_only: bool = False                         # multiple choice: only the form was checked
+    format_only: bool = False  # multiple choice: only the form was checked
 
     @property
     def ok(self) -> bool:
@@ -76,8 +78,10 @@ class CheckResult:
         """The text ``check`` prints."""
         q = self.question_id
         if self.ok and self.format_only:
-            return (f"\u2713 {q}: the answer has the right form. Whether it is the right choice is "
-                    "graded only when you hand in.")
+            return (
+                f"\u2713 {q}: the answer has the right form. Whether it is the right choice is "
+                "graded only when you hand in."
+            )
         if self.ok:
             head = f"\u2713 {q}: all {self.total} public checks passed."
         else:
@@ -95,8 +99,7 @@ def _describe_args(args) -> str:
     parts = []
     for a in args:
         if isinstance(a, np.ndarray):
-            parts.append(np.array2string(a, precision=4, threshold=12, max_line_width=80)
-                         .replace("\n", " "))
+            parts.append(np.array2string(a, precision=4, threshold=12, max_line_width=80).replace("\n", " "))
         else:
             parts.append(repr(a))
     text = ", ".join(parts)
@@ -133,14 +136,19 @@ def run_checks(question_id: str, func) -> CheckResult:
     False
     """
     question = get_question(question_id)
-    question_id = question.id            # an old id (``"gamma"``) reports under today's
+    question_id = question.id  # an old id (``"gamma"``) reports under today's
     start = time.perf_counter()
     result = CheckResult(question_id, 0, 0, format_only=question.public_compare is not None)
     if not callable(func):
         result.total = 1
-        result.failures.append(("(none)", f"check needs the function itself as second argument, "
-                                          f"got {type(func).__name__}: write check({question_id!r}, "
-                                          f"{question.function})"))
+        result.failures.append(
+            (
+                "(none)",
+                f"check needs the function itself as second argument, "
+                f"got {type(func).__name__}: write check({question_id!r}, "
+                f"{question.function})",
+            )
+        )
         return result
     for case in question.cases(hidden=False):
         result.total += 1
@@ -149,8 +157,9 @@ def run_checks(question_id: str, func) -> CheckResult:
         try:
             out = func(*copy.deepcopy(case.args))
         except NotImplementedError:
-            result.failures.append((label, f"{question.function} is not implemented yet "
-                                           "(it raises NotImplementedError)"))
+            result.failures.append(
+                (label, f"{question.function} is not implemented yet (it raises NotImplementedError)")
+            )
             break
         except Exception as exc:  # a student's bug: report it, do not crash the check
             result.failures.append((label, f"raised {type(exc).__name__}: {exc}"))
@@ -203,6 +212,8 @@ def check(question_id: str, func) -> None:
     """
     result = run_checks(question_id, func)
     if isinstance(question_id, str) and canonical_id(question_id) != question_id:
-        print(f"(question {question_id!r} is now called {result.question_id!r}, the name of the function: "
-              f"write check({result.question_id!r}, {result.question_id}))")
+        print(
+            f"(question {question_id!r} is now called {result.question_id!r}, the name of the function: "
+            f"write check({result.question_id!r}, {result.question_id}))"
+        )
     print(result.message())

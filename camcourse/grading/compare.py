@@ -16,8 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Case", "OutputFormatError", "normalize_output", "close_message", "compare_close", "compare_rotvec",
-           "compare_homogeneous", "compare_choice"]
+__all__ = [
+    "Case",
+    "OutputFormatError",
+    "normalize_output",
+    "close_message",
+    "compare_close",
+    "compare_rotvec",
+    "compare_homogeneous",
+    "compare_choice",
+]
 
 
 @dataclass(frozen=True)
@@ -32,10 +40,10 @@ class Case:
     label: str
 
 
-
 # ---------------------------------------------------------------------------
 # Output normalization
 # ---------------------------------------------------------------------------
+
 
 class OutputFormatError(ValueError):
     """The student's function returned something that is not the documented kind."""
@@ -47,9 +55,7 @@ def _as_float(value, what: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise OutputFormatError(
-            f"{what} must be a number or an array of numbers, got {type(value).__name__}"
-        ) from None
+        raise OutputFormatError(f"{what} must be a number or an array of numbers, got {type(value).__name__}") from None
     return arr
 
 
@@ -58,11 +64,12 @@ def normalize_output(value, n_outputs: int = 1, names: Sequence[str] = ("result"
     if n_outputs == 1:
         return (_as_float(value, "the returned value"),)
     if not isinstance(value, (tuple, list)) or len(value) != n_outputs:
-        got = (f"a {type(value).__name__} of length {len(value)}"
-               if isinstance(value, (tuple, list)) else f"a single {type(value).__name__}")
-        raise OutputFormatError(
-            f"must return {n_outputs} values ({', '.join(names)}) as a tuple, got {got}"
+        got = (
+            f"a {type(value).__name__} of length {len(value)}"
+            if isinstance(value, (tuple, list))
+            else f"a single {type(value).__name__}"
         )
+        raise OutputFormatError(f"must return {n_outputs} values ({', '.join(names)}) as a tuple, got {got}")
     return tuple(_as_float(v, f"returned value {name!r}") for v, name in zip(value, names))
 
 
@@ -70,22 +77,30 @@ def normalize_output(value, n_outputs: int = 1, names: Sequence[str] = ("result"
 # Comparators
 # ---------------------------------------------------------------------------
 
+
 def _shape(a) -> str:
     return "(" + ", ".join(str(s) for s in a.shape) + (",)" if a.ndim == 1 else ")")
 
 
 def _fmt(x) -> str:
-    return np.array2string(np.asarray(x, dtype=float), precision=6, suppress_small=False,
-                           max_line_width=100, threshold=12)
+    return np.array2string(
+        np.asarray(x, dtype=float), precision=6, suppress_small=False, max_line_width=100, threshold=12
+    )
 
 
 def close_message(exp: np.ndarray, got: np.ndarray, rtol: float, atol, name: str) -> str | None:
     """Compare one output; ``None`` if accepted, otherwise a specific explanation."""
     if got.shape != exp.shape:
-        if got.size == exp.size and got.ndim >= 1 and got.reshape(exp.shape).shape == exp.shape \
-                and np.allclose(got.reshape(exp.shape), exp, rtol=rtol, atol=atol):
-            return (f"{name} has the right numbers but the wrong shape: expected {_shape(exp)}, "
-                    f"got {_shape(got)} (reshape it)")
+        if (
+            got.size == exp.size
+            and got.ndim >= 1
+            and got.reshape(exp.shape).shape == exp.shape
+            and np.allclose(got.reshape(exp.shape), exp, rtol=rtol, atol=atol)
+        ):
+            return (
+                f"{name} has the right numbers but the wrong shape: expected {_shape(exp)}, "
+                f"got {_shape(got)} (reshape it)"
+            )
         if exp.ndim == 2 and got.shape == exp.T.shape and np.allclose(got.T, exp, rtol=rtol, atol=atol):
             return f"{name} is transposed: expected shape {_shape(exp)}, got {_shape(got)}"
         return f"{name} has the wrong shape: expected {_shape(exp)}, got {_shape(got)}"
@@ -93,8 +108,10 @@ def close_message(exp: np.ndarray, got: np.ndarray, rtol: float, atol, name: str
     if np.any(bad_nan):
         idx = tuple(int(i) for i in np.argwhere(bad_nan)[0])
         kind = "NaN" if np.isnan(got[idx]) else "inf"
-        return (f"{name} contains {kind} where a finite value is expected (first at index {idx}; "
-                f"expected {exp[idx]:.6g}): a division by zero at this input?")
+        return (
+            f"{name} contains {kind} where a finite value is expected (first at index {idx}; "
+            f"expected {exp[idx]:.6g}): a division by zero at this input?"
+        )
     ok = np.isclose(got, exp, rtol=rtol, atol=atol)
     if np.all(ok):
         return None
@@ -110,9 +127,11 @@ def close_message(exp: np.ndarray, got: np.ndarray, rtol: float, atol, name: str
     tol = f"rtol={rtol:g}, atol={np.max(atol):g}"
     if ok.size == 1:
         return f"{name} is {float(got[idx]):.10g}, expected {float(exp[idx]):.10g} ({tol})"
-    return (f"{name} is off by up to {float(err[idx]):.3g}{where} "
-            f"(expected {float(exp[idx]):.10g}, got {float(got[idx]):.10g}); "
-            f"{n_bad} of {ok.size} entries outside the tolerance ({tol})")
+    return (
+        f"{name} is off by up to {float(err[idx]):.3g}{where} "
+        f"(expected {float(exp[idx]):.10g}, got {float(got[idx]):.10g}); "
+        f"{n_bad} of {ok.size} entries outside the tolerance ({tol})"
+    )
 
 
 def compare_close(rtol: float = 1e-7, atol: float = 1e-9, names: Sequence[str] = ("result",)):
@@ -151,25 +170,34 @@ def compare_rotvec(atol: float = 1e-6):
         if g.shape != (3,):
             return f"the rotation vector must have shape (3,), got {_shape(g)}"
         if not np.all(np.isfinite(g)):
-            return ("the rotation vector contains NaN or inf: near angle 0 or pi, s = |rho| is "
-                    "(almost) zero and dividing by it breaks down; treat those cases separately")
+            return (
+                "the rotation vector contains NaN or inf: near angle 0 or pi, s = |rho| is "
+                "(almost) zero and dividing by it breaks down; treat those cases separately"
+            )
         theta_g, theta_e = float(np.linalg.norm(g)), float(np.linalg.norm(exp))
         if theta_g > np.pi * (1 + 1e-9):
-            return (f"|r| = {theta_g:.6g} is larger than pi: the angle must be in [0, pi] "
-                    "(use arctan2(s, c) with s >= 0)")
+            return (
+                f"|r| = {theta_g:.6g} is larger than pi: the angle must be in [0, pi] (use arctan2(s, c) with s >= 0)"
+            )
         err = float(np.max(np.abs(_rodrigues(g) - _rodrigues(exp))))
         if err <= atol:
             return None
         if np.max(np.abs(_rodrigues(-g) - _rodrigues(exp))) <= atol:
             if theta_e > np.pi - 0.01:
-                return ("wrong sign near pi: your vector is the negative of the right one "
-                        f"(angle {theta_e:.9f}, just below pi, so r and -r are different "
-                        "rotations); the R + I column method loses the sign of the axis, "
-                        "take it from rho unless s is really tiny")
-            return ("your vector is the negative of the right one: the axis direction "
-                    "follows rho = (a32, a13, a21) of A = (R - R^T)/2, check its signs")
-        return (f"the rotation is wrong: expected r = {_fmt(exp)} (angle {theta_e:.6g}), "
-                f"got {_fmt(g)} (angle {theta_g:.6g}); the rotation matrices differ by up to {err:.3g}")
+                return (
+                    "wrong sign near pi: your vector is the negative of the right one "
+                    f"(angle {theta_e:.9f}, just below pi, so r and -r are different "
+                    "rotations); the R + I column method loses the sign of the axis, "
+                    "take it from rho unless s is really tiny"
+                )
+            return (
+                "your vector is the negative of the right one: the axis direction "
+                "follows rho = (a32, a13, a21) of A = (R - R^T)/2, check its signs"
+            )
+        return (
+            f"the rotation is wrong: expected r = {_fmt(exp)} (angle {theta_e:.6g}), "
+            f"got {_fmt(g)} (angle {theta_g:.6g}); the rotation matrices differ by up to {err:.3g}"
+        )
 
     return compare
 
@@ -193,9 +221,11 @@ def compare_homogeneous(atol: float = 1e-6, name: str = "q"):
         err = float(np.max(np.abs(g - e)))
         if err <= atol:
             return None
-        return (f"{name} is not parallel to the expected vector: after scaling both to unit norm "
-                f"they differ by up to {err:.3g} (is it the right singular vector of the "
-                "smallest singular value?)")
+        return (
+            f"{name} is not parallel to the expected vector: after scaling both to unit norm "
+            f"they differ by up to {err:.3g} (is it the right singular vector of the "
+            "smallest singular value?)"
+        )
 
     return compare
 
@@ -203,6 +233,7 @@ def compare_homogeneous(atol: float = 1e-6, name: str = "q"):
 # ---------------------------------------------------------------------------
 # Multiple-choice questions
 # ---------------------------------------------------------------------------
+
 
 def _choices_of(got: np.ndarray, n_choices: int):
     """The set of choice numbers in an answer, or a sentence saying why it is not one."""
@@ -245,4 +276,3 @@ def _choice_format(n_choices: int, several: bool):
         return None
 
     return compare
-

@@ -71,8 +71,13 @@ def _read_only_trees() -> list:
     for top in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
         if os.path.isdir(top) and not os.path.islink(top):
             roots.append(top)
-    candidates = [sys.base_prefix, sys.prefix, os.path.dirname(os.path.realpath(sys.executable)),
-                  *_stdlib_dirs(), *_site_dirs()]
+    candidates = [
+        sys.base_prefix,
+        sys.prefix,
+        os.path.dirname(os.path.realpath(sys.executable)),
+        *_stdlib_dirs(),
+        *_site_dirs(),
+    ]
     for c in candidates:
         c = os.path.realpath(c)
         if os.path.isdir(c) and not any(c == r or c.startswith(r.rstrip("/") + "/") for r in roots):
@@ -109,8 +114,9 @@ def _library_traces(trees) -> list:
             continue
         for name in names:
             low = name.lower()
-            if low == "camcourse" or low.startswith(("camcourse.", "camcourse-", "__editable__.camcourse",
-                                                     "__editable___camcourse")):
+            if low == "camcourse" or low.startswith(
+                ("camcourse.", "camcourse-", "__editable__.camcourse", "__editable___camcourse")
+            ):
                 found.append(os.path.join(folder, name))
     if inside(package) and package not in found:
         found.append(package)
@@ -118,8 +124,17 @@ def _library_traces(trees) -> list:
 
 
 def _etc_files() -> list:
-    names = ["ld.so.cache", "ld.so.conf", "ld.so.conf.d", "localtime", "nsswitch.conf", "passwd", "group",
-             "hosts", "mime.types"]
+    names = [
+        "ld.so.cache",
+        "ld.so.conf",
+        "ld.so.conf.d",
+        "localtime",
+        "nsswitch.conf",
+        "passwd",
+        "group",
+        "hosts",
+        "mime.types",
+    ]
     return [f"/etc/{n}" for n in names if os.path.exists(f"/etc/{n}")]
 
 
@@ -127,8 +142,18 @@ def bwrap_prefix(bwrap: str, tmp: Path, *, as_root: bool) -> list:
     """The bubblewrap command line that confines a kernel working in ``tmp``."""
     tmp = os.path.realpath(tmp)
     trees = _read_only_trees()
-    args = [bwrap, "--die-with-parent", "--unshare-pid", "--unshare-net", "--unshare-ipc", "--unshare-uts",
-            "--unshare-cgroup-try", "--hostname", "sandbox", "--clearenv"]
+    args = [
+        bwrap,
+        "--die-with-parent",
+        "--unshare-pid",
+        "--unshare-net",
+        "--unshare-ipc",
+        "--unshare-uts",
+        "--unshare-cgroup-try",
+        "--hostname",
+        "sandbox",
+        "--clearenv",
+    ]
     if not as_root:
         args += ["--unshare-user", "--disable-userns"]
     for top in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
@@ -149,16 +174,36 @@ def bwrap_prefix(bwrap: str, tmp: Path, *, as_root: bool) -> list:
             args += ["--tmpfs", trace, "--remount-ro", trace]
         else:
             args += ["--ro-bind", "/dev/null", trace]
-    args += ["--ro-bind", str(kernel_files_path()), _KERNEL_MOUNT,
-             "--ro-bind", str(launcher_path()), _LAUNCHER_MOUNT,
-             "--proc", "/proc", "--dev", "/dev",
-             "--perms", "1777", "--size", str(SHM_BYTES), "--tmpfs", "/dev/shm",
-             *_parent_dirs([tmp], trees, exact=("/tmp",)), "--bind", tmp, tmp, "--chdir", tmp]
+    args += [
+        "--ro-bind",
+        str(kernel_files_path()),
+        _KERNEL_MOUNT,
+        "--ro-bind",
+        str(launcher_path()),
+        _LAUNCHER_MOUNT,
+        "--proc",
+        "/proc",
+        "--dev",
+        "/dev",
+        "--perms",
+        "1777",
+        "--size",
+        str(SHM_BYTES),
+        "--tmpfs",
+        "/dev/shm",
+        *_parent_dirs([tmp], trees, exact=("/tmp",)),
+        "--bind",
+        tmp,
+        tmp,
+        "--chdir",
+        tmp,
+    ]
     return args
 
 
 def _parent_dirs(paths, existing, exact=()) -> list:
     """``--perms 0755 --dir P`` for every parent of ``paths`` not inside ``existing`` (nor ``/``, ``exact``)."""
+
     def covered(p):
         return p in exact or any(p == e or p.startswith(e.rstrip("/") + "/") for e in existing)
 
@@ -189,18 +234,29 @@ def kernel_environment(tmp: Path, sandboxed: bool = True) -> dict:
     venv_bin = str(Path(sys.executable).parent)
     return {
         "PATH": f"{venv_bin}:/usr/local/bin:/usr/bin:/bin",
-        "HOME": str(tmp), "TMPDIR": "/tmp" if sandboxed else str(tmp), "USER": "student", "LOGNAME": "student",
-        "LANG": "C.UTF-8", "LC_ALL": "C.UTF-8",
-        "PYTHONNOUSERSITE": "1", "PYTHONDONTWRITEBYTECODE": "1",
-        "MPLBACKEND": "Agg", "MPLCONFIGDIR": str(tmp / ".config" / "matplotlib"),
-        "IPYTHONDIR": str(tmp / ".ipython"), "JUPYTER_CONFIG_DIR": str(tmp / ".jupyter"),
+        "HOME": str(tmp),
+        "TMPDIR": "/tmp" if sandboxed else str(tmp),
+        "USER": "student",
+        "LOGNAME": "student",
+        "LANG": "C.UTF-8",
+        "LC_ALL": "C.UTF-8",
+        "PYTHONNOUSERSITE": "1",
+        "PYTHONDONTWRITEBYTECODE": "1",
+        "MPLBACKEND": "Agg",
+        "MPLCONFIGDIR": str(tmp / ".config" / "matplotlib"),
+        "IPYTHONDIR": str(tmp / ".ipython"),
+        "JUPYTER_CONFIG_DIR": str(tmp / ".jupyter"),
         "JUPYTER_DATA_DIR": str(tmp / ".local" / "jupyter"),
         "JUPYTER_RUNTIME_DIR": str(tmp / ".local" / "runtime"),
-        "JUPYTER_PLATFORM_DIRS": "1", "PYDEVD_DISABLE_FILE_VALIDATION": "1",
+        "JUPYTER_PLATFORM_DIRS": "1",
+        "PYDEVD_DISABLE_FILE_VALIDATION": "1",
         # One thread per library: fair timing on a shared machine, and glibc's
         # per-thread arenas would otherwise eat the address-space limit.
-        "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-        "NUMEXPR_NUM_THREADS": "1", "MALLOC_ARENA_MAX": "2",
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "NUMEXPR_NUM_THREADS": "1",
+        "MALLOC_ARENA_MAX": "2",
     }
 
 
@@ -208,17 +264,28 @@ def kernel_command(mode: SandboxMode, tmp: Path, limits: KernelLimits, user: str
     """The kernel's full command line (``{connection_file}`` is filled in by jupyter_client)."""
     budget = limits.budget if limits.budget is not None else 10 * limits.timeout + 30
     launcher = _LAUNCHER_MOUNT if mode.sandboxed else str(launcher_path())
-    core = [sys.executable, "-I", "-S", launcher, "--memory", str(int(limits.memory)),
-            "--fsize", str(int(limits.fsize)), "--cpu", str(int(budget) + 5),
-            "--nproc", str(MAX_PROCESSES), "--connection-file", "{connection_file}"]
+    core = [
+        sys.executable,
+        "-I",
+        "-S",
+        launcher,
+        "--memory",
+        str(int(limits.memory)),
+        "--fsize",
+        str(int(limits.fsize)),
+        "--cpu",
+        str(int(budget) + 5),
+        "--nproc",
+        str(MAX_PROCESSES),
+        "--connection-file",
+        "{connection_file}",
+    ]
     if user and is_root():
         core += ["--user", user]
-    core += ["--"] + _kernel_python_args(mode.sandboxed) + ["-f", "{connection_file}",
-                                                             "--HistoryManager.enabled=False"]
+    core += ["--"] + _kernel_python_args(mode.sandboxed) + ["-f", "{connection_file}", "--HistoryManager.enabled=False"]
     if not mode.sandboxed:
         return core
     prefix = bwrap_prefix(mode.bwrap, tmp, as_root=is_root())
     for key, value in env.items():
         prefix += ["--setenv", key, value]
     return prefix + ["--"] + core
-

@@ -41,9 +41,12 @@ class _Tokens(ast.NodeVisitor):
         return self.names.setdefault(name, f"v{len(self.names)}")
 
     def generic_visit(self, node):
-        if isinstance(node, (ast.Expr,)) and isinstance(getattr(node, "value", None), ast.Constant) \
-                and isinstance(node.value.value, str):
-            return          # docstrings and bare strings
+        if (
+            isinstance(node, (ast.Expr,))
+            and isinstance(getattr(node, "value", None), ast.Constant)
+            and isinstance(node.value.value, str)
+        ):
+            return  # docstrings and bare strings
         if isinstance(node, (ast.expr_context, ast.Load, ast.Store, ast.Del)):
             return
         self.out.append(type(node).__name__)
@@ -51,7 +54,7 @@ class _Tokens(ast.NodeVisitor):
             self.out.append(self._name(node.id))
         elif isinstance(node, ast.arg):
             self.out.append(self._name(node.arg))
-            return          # annotations are not part of the algorithm
+            return  # annotations are not part of the algorithm
         elif isinstance(node, ast.Attribute):
             self.out.append("." + node.attr)
         elif isinstance(node, ast.Constant):
@@ -175,6 +178,8 @@ def copy_flags(nb, questions) -> list:
                 if s > best[0]:
                     best = (s, lib_name, fname)
         if best[0] >= THRESHOLD:
-            flags.append(f"`{q.id}`: the function `{best[2]}` is a near copy of the library's "
-                         f"`{best[1]}` ({100 * best[0]:.0f}% of its syntax tree, after renaming)")
+            flags.append(
+                f"`{q.id}`: the function `{best[2]}` is a near copy of the library's "
+                f"`{best[1]}` ({100 * best[0]:.0f}% of its syntax tree, after renaming)"
+            )
     return flags

@@ -31,14 +31,14 @@ DEFAULT_MAX_ELEMENTS = 2**21
 class QuestionRun:
     """What the kernel returned for one question: per-input statuses and output arrays."""
 
-    statuses: list | None = None          # "ok" or "Type: message" per input; None if no answer
-    outputs: dict = field(default_factory=dict)   # input index -> tuple of float arrays
-    problem: str | None = None            # why there is no answer at all
+    statuses: list | None = None  # "ok" or "Type: message" per input; None if no answer
+    outputs: dict = field(default_factory=dict)  # input index -> tuple of float arrays
+    problem: str | None = None  # why there is no answer at all
 
 
-
-def write_inputs(tmp: Path, qid: str, function: str, n_outputs: int, cases,
-                 max_elements: int = DEFAULT_MAX_ELEMENTS) -> Path:
+def write_inputs(
+    tmp: Path, qid: str, function: str, n_outputs: int, cases, max_elements: int = DEFAULT_MAX_ELEMENTS
+) -> Path:
     """Hidden inputs of one question as ``.npz`` + JSON; returns the JSON path."""
     arrays, kinds = {}, []
     for i, case in enumerate(cases):
@@ -60,8 +60,15 @@ def write_inputs(tmp: Path, qid: str, function: str, n_outputs: int, cases,
         kinds.append(row)
     stem = f"hidden_{qid}"
     np.savez(tmp / f"{stem}.npz", **arrays)
-    spec = {"function": function, "n_outputs": n_outputs, "cases": kinds,
-            "max_elements": int(max_elements), "inputs": f"{stem}.npz", "outputs": f"answers_{qid}.npz", "status": f"answers_{qid}.json"}
+    spec = {
+        "function": function,
+        "n_outputs": n_outputs,
+        "cases": kinds,
+        "max_elements": int(max_elements),
+        "inputs": f"{stem}.npz",
+        "outputs": f"answers_{qid}.npz",
+        "status": f"answers_{qid}.json",
+    }
     path = tmp / f"{stem}.json"
     path.write_text(json.dumps(spec))
     return path
@@ -92,8 +99,16 @@ class _TooLarge(Exception):
 
 
 # What a refused dtype kind is called in the feedback (real floats and integers are read back).
-_KIND_NAMES = {"c": "complex numbers", "b": "booleans", "O": "Python objects", "U": "strings",
-               "S": "bytes", "V": "structured records", "M": "dates", "m": "time spans"}
+_KIND_NAMES = {
+    "c": "complex numbers",
+    "b": "booleans",
+    "O": "Python objects",
+    "U": "strings",
+    "S": "bytes",
+    "V": "structured records",
+    "M": "dates",
+    "m": "time spans",
+}
 
 
 class _BadMember(Exception):
@@ -111,15 +126,15 @@ def _read_member(zf: zipfile.ZipFile, name: str, budget: int):
     with zf.open(info) as fh:
         try:
             version = np.lib.format.read_magic(fh)
-            reader = {(1, 0): np.lib.format.read_array_header_1_0,
-                      (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+            reader = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}.get(
+                version
+            )
             if reader is None:
                 raise ValueError(f"npy version {version}")
             shape, fortran, dtype = reader(fh, max_header_size=4096)
         except (ValueError, SyntaxError, TypeError, EOFError) as exc:
             raise _BadMember(f"format: the output file was altered (bad array header: {str(exc)[:80]})") from None
-        if dtype.names is not None or dtype.subdtype is not None or dtype.kind not in "fiu" \
-                or dtype.itemsize > 8:
+        if dtype.names is not None or dtype.subdtype is not None or dtype.kind not in "fiu" or dtype.itemsize > 8:
             what = _KIND_NAMES.get(dtype.kind, f"dtype {dtype}")
             raise _BadMember(f"format: returned {what} (dtype {dtype}); real numbers are expected")
         if not all(isinstance(n, int) and n >= 0 for n in shape):
@@ -137,8 +152,9 @@ def _read_member(zf: zipfile.ZipFile, name: str, budget: int):
     return a.astype(np.float64), count
 
 
-def read_outputs(tmp: Path, qid: str, n_cases: int, n_outputs: int,
-                 max_elements: int = DEFAULT_MAX_ELEMENTS) -> QuestionRun:
+def read_outputs(
+    tmp: Path, qid: str, n_cases: int, n_outputs: int, max_elements: int = DEFAULT_MAX_ELEMENTS
+) -> QuestionRun:
     """Read back what the harvesting code wrote, defensively (the kernel wrote these files).
 
     Files are opened without following links and must be regular. The outputs
@@ -159,8 +175,7 @@ def read_outputs(tmp: Path, qid: str, n_cases: int, n_outputs: int,
         return QuestionRun(problem="no outputs came back from the notebook")
     if statuses == "missing":
         return QuestionRun(problem="missing")
-    if not isinstance(statuses, list) or len(statuses) != n_cases \
-            or not all(isinstance(s, str) for s in statuses):
+    if not isinstance(statuses, list) or len(statuses) != n_cases or not all(isinstance(s, str) for s in statuses):
         return QuestionRun(problem="the outputs came back malformed")
     statuses = [s[:1000] for s in statuses]
     run = QuestionRun(statuses=statuses)
@@ -193,11 +208,12 @@ def read_outputs(tmp: Path, qid: str, n_cases: int, n_outputs: int,
                 except _BadMember as exc:
                     statuses[i] = str(exc)
                 except _TooLarge:
-                    return QuestionRun(problem=f"the outputs were too large to read (more than {max_elements} "
-                                               "numbers for this question)")
+                    return QuestionRun(
+                        problem=f"the outputs were too large to read (more than {max_elements} "
+                        "numbers for this question)"
+                    )
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as exc:
         return QuestionRun(problem=f"the outputs could not be read ({type(exc).__name__})")
     finally:
         os.close(fd)
     return run
-

@@ -41,13 +41,27 @@ from pathlib import Path
 from ._files import atomic_write, csv_safe, safe_name
 from .state import _write_private
 
-__all__ = ["read_roster", "late_days", "penalty_fraction", "read_review_points", "review_markdown",
-           "render_gradebook", "gradebook_rows", "canvas_csv", "long_csv"]
+__all__ = [
+    "read_roster",
+    "late_days",
+    "penalty_fraction",
+    "read_review_points",
+    "review_markdown",
+    "render_gradebook",
+    "gradebook_rows",
+    "canvas_csv",
+    "long_csv",
+]
 
 _ID_COLUMNS = ("student", "username", "login", "sis_login_id", "SIS Login ID", "email", "ID", "id")
-_ALIASES = {"name": ("name", "Student", "full_name"), "email": ("email", "Email"),
-            "section": ("section", "Section"), "canvas_id": ("canvas_id", "ID"),
-            "sis_user_id": ("sis_user_id", "SIS User ID"), "sis_login_id": ("sis_login_id", "SIS Login ID")}
+_ALIASES = {
+    "name": ("name", "Student", "full_name"),
+    "email": ("email", "Email"),
+    "section": ("section", "Section"),
+    "canvas_id": ("canvas_id", "ID"),
+    "sis_user_id": ("sis_user_id", "SIS User ID"),
+    "sis_login_id": ("sis_login_id", "SIS Login ID"),
+}
 
 
 def _num(x) -> str:
@@ -72,8 +86,10 @@ def read_roster(path) -> dict:
     fields = reader.fieldnames or []
     id_col = next((c for c in _ID_COLUMNS if c in fields), None)
     if id_col is None:
-        raise ValueError(f"roster {str(path)!r} needs a 'student' column (or a Canvas export's "
-                         f"'SIS Login ID'); its columns are {fields}")
+        raise ValueError(
+            f"roster {str(path)!r} needs a 'student' column (or a Canvas export's "
+            f"'SIS Login ID'); its columns are {fields}"
+        )
     roster = {}
     for row in reader:
         sid = (row.get(id_col) or "").strip()
@@ -82,15 +98,16 @@ def read_roster(path) -> dict:
             continue
         if sid in roster:
             raise ValueError(f"roster {str(path)!r} lists the student {sid!r} twice")
-        roster[sid] = {k: next(((row.get(c) or "").strip() for c in cols if row.get(c)), "")
-                       for k, cols in _ALIASES.items()}
+        roster[sid] = {
+            k: next(((row.get(c) or "").strip() for c in cols if row.get(c)), "") for k, cols in _ALIASES.items()
+        }
     return roster
 
 
 def _parse_time(text: str) -> _dt.datetime:
     t = _dt.datetime.fromisoformat(str(text).strip().replace("Z", "+00:00").replace(" UTC", "+00:00"))
     if t.tzinfo is None:
-        t = t.astimezone()      # a deadline without zone is the TA's local time
+        t = t.astimezone()  # a deadline without zone is the TA's local time
     return t
 
 
@@ -152,18 +169,24 @@ def read_review_points(path) -> tuple:
                         raise ValueError
                     points[student] = v
                 except ValueError:
-                    problems.append(f"{Path(path).name}: points {value!r} for {student} is not a number "
-                                    f"between 0 and {_num(maximum) if maximum is not None else 'the maximum'}")
+                    problems.append(
+                        f"{Path(path).name}: points {value!r} for {student} is not a number "
+                        f"between 0 and {_num(maximum) if maximum is not None else 'the maximum'}"
+                    )
             student = None
     return points, problems
 
 
 def review_markdown(exercise: str, answer_id: str, max_points: float, answers: dict, points: dict) -> str:
     """One review file: every student's answer (quoted, so it cannot fake a section) and a points line."""
-    lines = [f"# Written answer `{answer_id}` of {exercise} ({_num(max_points)} points)", "",
-             f"Write each student's points after `points:` (0 to {_num(max_points)}), save, and run "
-             "`camcourse grade` again: the points are merged into the gradebook. Keep the "
-             "`## student:` lines as they are.", ""]
+    lines = [
+        f"# Written answer `{answer_id}` of {exercise} ({_num(max_points)} points)",
+        "",
+        f"Write each student's points after `points:` (0 to {_num(max_points)}), save, and run "
+        "`camcourse grade` again: the points are merged into the gradebook. Keep the "
+        "`## student:` lines as they are.",
+        "",
+    ]
     for student in sorted(answers):
         shown = json.dumps(student) if (student != student.strip() or student.startswith('"')) else student
         lines.append(f"## student: {shown}")
@@ -203,6 +226,7 @@ def _review(records, review_dir: Path, say) -> dict:
 # Gradebook and exports
 # ---------------------------------------------------------------------------
 
+
 def load_policy(state, deadlines) -> dict:
     """The deadlines in force: those signed into the state, updated by ``deadlines`` (checked, then saved)."""
     policy = {}
@@ -219,8 +243,10 @@ def load_policy(state, deadlines) -> dict:
             try:
                 _parse_time(when)
             except (TypeError, ValueError):
-                raise ValueError(f"deadline{'' if ex == '*' else ' of ' + ex} must be an ISO date-time such as "
-                                 f"2026-12-20T23:59 (optionally with a zone, +01:00), got {when!r}") from None
+                raise ValueError(
+                    f"deadline{'' if ex == '*' else ' of ' + ex} must be an ISO date-time such as "
+                    f"2026-12-20T23:59 (optionally with a zone, +01:00), got {when!r}"
+                ) from None
         policy.update(deadlines)
         if state is not None:
             rec = {"deadlines": policy}
@@ -247,8 +273,16 @@ def gradebook_rows(records, roster=None, deadlines=None, late_penalty: float = 1
     rows = []
     for s in students:
         info = (roster or {}).get(s, {})
-        row = {"student": s, "name": info.get("name", ""), "email": info.get("email", ""),
-               "section": info.get("section", ""), "scores": {}, "missing": [], "late": [], "review": []}
+        row = {
+            "student": s,
+            "name": info.get("name", ""),
+            "email": info.get("email", ""),
+            "section": info.get("section", ""),
+            "scores": {},
+            "missing": [],
+            "late": [],
+            "review": [],
+        }
         for ex in exercises:
             r = by_student.get(s, {}).get(ex)
             if r is None:
@@ -264,8 +298,11 @@ def gradebook_rows(records, roster=None, deadlines=None, late_penalty: float = 1
                 row["late"].append(f"{ex}: marked late by the LMS (no deadline given)")
             row["scores"][ex] = round(raw * (1 - frac), 2)
             row.setdefault("detail", {})[ex] = {
-                "raw": round(raw, 2), "penalty": round(raw * frac, 2), "submitted": r.get("submitted") or "",
-                "deadline": deadlines.get(ex) or deadlines.get("*") or ""}
+                "raw": round(raw, 2),
+                "penalty": round(raw * frac, 2),
+                "submitted": r.get("submitted") or "",
+                "deadline": deadlines.get(ex) or deadlines.get("*") or "",
+            }
             if r.get("review"):
                 row["review"].append(ex)
             if s in written.get(("__pending__", ex), set()):
@@ -280,13 +317,21 @@ def gradebook_rows(records, roster=None, deadlines=None, late_penalty: float = 1
 def _gradebook_csv(exercises, rows) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["student", "name", "email", "section"] + exercises +
-               ["total", "max_points", "missing", "late", "needs_review"])
+    w.writerow(
+        ["student", "name", "email", "section"] + exercises + ["total", "max_points", "missing", "late", "needs_review"]
+    )
     for r in rows:
-        w.writerow([csv_safe(r["student"]), csv_safe(r["name"]), csv_safe(r["email"]), csv_safe(r["section"])]
-                   + [_num(r["scores"][ex]) for ex in exercises]
-                   + [_num(r["total"]), _num(r["max_points"]), csv_safe("; ".join(r["missing"])),
-                      csv_safe("; ".join(r["late"])), csv_safe("; ".join(r["review"]))])
+        w.writerow(
+            [csv_safe(r["student"]), csv_safe(r["name"]), csv_safe(r["email"]), csv_safe(r["section"])]
+            + [_num(r["scores"][ex]) for ex in exercises]
+            + [
+                _num(r["total"]),
+                _num(r["max_points"]),
+                csv_safe("; ".join(r["missing"])),
+                csv_safe("; ".join(r["late"])),
+                csv_safe("; ".join(r["review"])),
+            ]
+        )
     return buf.getvalue()
 
 
@@ -300,15 +345,40 @@ def long_csv(exercises, rows, max_points) -> str:
     """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["assignment", "duedate", "timestamp", "student_id", "last_name", "first_name", "email",
-                "raw_score", "late_submission_penalty", "score", "max_score"])
+    w.writerow(
+        [
+            "assignment",
+            "duedate",
+            "timestamp",
+            "student_id",
+            "last_name",
+            "first_name",
+            "email",
+            "raw_score",
+            "late_submission_penalty",
+            "score",
+            "max_score",
+        ]
+    )
     for ex in exercises:
         for r in rows:
             last, _, first = r["name"].partition(",")
             d = r.get("detail", {}).get(ex, {"raw": 0.0, "penalty": 0.0, "submitted": "", "deadline": ""})
-            w.writerow([csv_safe(ex), csv_safe(d["deadline"]), csv_safe(d["submitted"]), csv_safe(r["student"]),
-                        csv_safe(last.strip()), csv_safe(first.strip()), csv_safe(r["email"]), _num(d["raw"]),
-                        _num(d["penalty"]), _num(r["scores"][ex]), _num(max_points.get(ex, 0))])
+            w.writerow(
+                [
+                    csv_safe(ex),
+                    csv_safe(d["deadline"]),
+                    csv_safe(d["submitted"]),
+                    csv_safe(r["student"]),
+                    csv_safe(last.strip()),
+                    csv_safe(first.strip()),
+                    csv_safe(r["email"]),
+                    _num(d["raw"]),
+                    _num(d["penalty"]),
+                    _num(r["scores"][ex]),
+                    _num(max_points.get(ex, 0)),
+                ]
+            )
     return buf.getvalue()
 
 
@@ -324,17 +394,35 @@ def canvas_csv(exercises, rows, max_points, roster=None) -> str:
     w.writerow(["Points Possible", "", "", "", ""] + [_num(max_points.get(ex, 0)) for ex in exercises])
     for r in rows:
         if not r["on_roster"]:
-            continue        # Canvas cannot match an id it does not know
+            continue  # Canvas cannot match an id it does not know
         info = (roster or {}).get(r["student"], {})
-        w.writerow([csv_safe(r["name"] or r["student"]), csv_safe(info.get("canvas_id", "")),
-                    csv_safe(info.get("sis_user_id", "")), csv_safe(info.get("sis_login_id") or r["student"]),
-                    csv_safe(r["section"])] + [_num(r["scores"][ex]) for ex in exercises])
+        w.writerow(
+            [
+                csv_safe(r["name"] or r["student"]),
+                csv_safe(info.get("canvas_id", "")),
+                csv_safe(info.get("sis_user_id", "")),
+                csv_safe(info.get("sis_login_id") or r["student"]),
+                csv_safe(r["section"]),
+            ]
+            + [_num(r["scores"][ex]) for ex in exercises]
+        )
     return buf.getvalue()
 
 
-def render_gradebook(records, *, outdir, roster=None, deadlines=None, late_penalty: float = 10.0,
-                     review_dir=None, gradebook=None, canvas=None, state=None, say=print,
-                     submitted_students=()) -> dict:
+def render_gradebook(
+    records,
+    *,
+    outdir,
+    roster=None,
+    deadlines=None,
+    late_penalty: float = 10.0,
+    review_dir=None,
+    gradebook=None,
+    canvas=None,
+    state=None,
+    say=print,
+    submitted_students=(),
+) -> dict:
     """Write the review files, ``gradebook.csv`` and (if asked) the Canvas CSV; report what is missing.
 
     Returns a summary dict: ``missing`` ({exercise: [students]}), ``not_on_roster``,
@@ -360,8 +448,9 @@ def render_gradebook(records, *, outdir, roster=None, deadlines=None, late_penal
             miss = [r["student"] for r in rows if ex in r["missing"] and r["on_roster"]]
             if miss:
                 summary["missing"][ex] = miss
-                say(f"missing submissions for {ex} ({len(miss)} of {len(roster_map)} on the roster): "
-                    + ", ".join(miss))
+                say(
+                    f"missing submissions for {ex} ({len(miss)} of {len(roster_map)} on the roster): " + ", ".join(miss)
+                )
         if not exercises:
             say(f"no graded submissions: all {len(roster_map)} students on the roster are missing")
             summary["missing"]["*"] = sorted(roster_map)

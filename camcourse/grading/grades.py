@@ -67,4 +67,3 @@ class SubmissionGrade:
         g = cls(**{k: v for k, v in rec.items() if k in names and k != "questions"})
         g.questions = [QuestionGrade(**q) for q in rec.get("questions", [])]
         return g
-

@@ -17,6 +17,7 @@ from .registry import OutputFormatError, normalize_output
 
 __all__ = ["is_degenerate", "judge_question", "expected_outputs"]
 
+
 def is_degenerate(expected: tuple) -> bool:
     """A case whose right answer is trivial: every output all zeros, all ones or the identity (1e-6).
 
@@ -31,16 +32,18 @@ def is_degenerate(expected: tuple) -> bool:
         trivial = [np.zeros_like(e), np.ones_like(e)]
         if e.ndim == 2 and e.shape[0] == e.shape[1]:
             trivial.append(np.eye(e.shape[0]))
-        if not any(e.shape == t.shape and np.allclose(e, t, rtol=0, atol=1e-6, equal_nan=False)
-                   for t in trivial):
+        if not any(e.shape == t.shape and np.allclose(e, t, rtol=0, atol=1e-6, equal_nan=False) for t in trivial):
             return False
     return True
 
 
 def _same_output(outputs: list) -> bool:
     first = outputs[0]
-    return all(len(o) == len(first) and all(a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
-                                            for a, b in zip(o, first)) for o in outputs[1:])
+    return all(
+        len(o) == len(first)
+        and all(a.shape == b.shape and np.array_equal(a, b, equal_nan=True) for a, b in zip(o, first))
+        for o in outputs[1:]
+    )
 
 
 def _status_failure(question, status: str, clean) -> str:
@@ -48,7 +51,7 @@ def _status_failure(question, status: str, clean) -> str:
     if status.startswith("NotImplementedError"):
         return "not implemented (raises NotImplementedError)"
     if status.startswith("TypeError: format: "):
-        return f"`{question.function}` " + clean(status[len("TypeError: format: "):])
+        return f"`{question.function}` " + clean(status[len("TypeError: format: ") :])
     return f"raised {clean(status)}"
 
 
@@ -69,8 +72,11 @@ def _check_cases(question, cases, expected, run, clean) -> tuple:
             failures.append((case.label, _status_failure(question, status, clean)))
             continue
         try:
-            got = normalize_output(run.outputs[i] if question.n_outputs > 1 else run.outputs[i][0],
-                                   question.n_outputs, question.output_names)
+            got = normalize_output(
+                run.outputs[i] if question.n_outputs > 1 else run.outputs[i][0],
+                question.n_outputs,
+                question.output_names,
+            )
         except (OutputFormatError, KeyError) as exc:
             failures.append((case.label, clean(str(exc))))
             continue
@@ -96,8 +102,10 @@ def judge_question(question, cases, expected, run, static_reasons, clean) -> Que
     if run is None or run.statuses is None:
         problem = None if run is None else run.problem
         if problem == "missing" or problem is None:
-            problem = (f"the function `{question.function}` is not defined when the notebook has run "
-                       "(renamed, or its cell failed?)")
+            problem = (
+                f"the function `{question.function}` is not defined when the notebook has run "
+                "(renamed, or its cell failed?)"
+            )
         g.reasons = [clean(problem)]
         return g
     failures, passed, outputs = _check_cases(question, cases, expected, run, clean)
@@ -112,23 +120,31 @@ def judge_question(question, cases, expected, run, static_reasons, clean) -> Que
     constant = False
     ok_outputs = [outputs[i] for i in sorted(outputs)]
     distinct_expected = [expected[i] for i in sorted(outputs)]
-    if passed and len(ok_outputs) >= 3 and _same_output(ok_outputs) and not _same_output(
-            [tuple(np.asarray(x, float) for x in e) for e in distinct_expected]):
+    if (
+        passed
+        and len(ok_outputs) >= 3
+        and _same_output(ok_outputs)
+        and not _same_output([tuple(np.asarray(x, float) for x in e) for e in distinct_expected])
+    ):
         constant = True
         credit = 0.0
     g.score = round(question.points * credit / max(1, g.total), 2)
     if constant:
-        g.reasons = [f"`{question.function}` returns the same value whatever the input, so it earns no "
-                     f"credit (it matched {g.passed} of {g.total} hidden checks by coincidence)"]
+        g.reasons = [
+            f"`{question.function}` returns the same value whatever the input, so it earns no "
+            f"credit (it matched {g.passed} of {g.total} hidden checks by coincidence)"
+        ]
         return g
     if failures:
         g.reasons = [f"{len(failures)} of {g.total} hidden checks failed"]
-        g.reasons += [f"input \"{label}\": {msg}" for label, msg in failures[:3]]
+        g.reasons += [f'input "{label}": {msg}' for label, msg in failures[:3]]
         if all(m.startswith("not implemented") for _, m in failures):
             g.reasons = ["not implemented (raises NotImplementedError)"]
         elif p_degenerate and n_ordinary and p_ordinary < n_ordinary:
-            g.reasons.append(f"the {p_degenerate} degenerate input(s) passed (zero angle, identity, ...) "
-                             f"count in proportion to the ordinary ones ({p_ordinary} of {n_ordinary})")
+            g.reasons.append(
+                f"the {p_degenerate} degenerate input(s) passed (zero angle, identity, ...) "
+                f"count in proportion to the ordinary ones ({p_ordinary} of {n_ordinary})"
+            )
     return g
 
 
@@ -138,7 +154,6 @@ def expected_outputs(question, cases) -> list:
     for case in cases:
         try:
             out.append(question.expected(case))
-        except Exception as exc:      # a reference bug must not cost the student
+        except Exception as exc:  # a reference bug must not cost the student
             out.append(exc)
     return out
-

@@ -16,8 +16,19 @@ from pathlib import Path
 
 from .. import _validate as v
 
-__all__ = ["KernelLimits", "MAX_KERNELS", "TMPFS_BYTES", "SHM_BYTES", "MAX_PROCESSES", "is_root",
-           "slot_user", "kill_user_processes", "kill_all", "track_group", "kill_group"]
+__all__ = [
+    "KernelLimits",
+    "MAX_KERNELS",
+    "TMPFS_BYTES",
+    "SHM_BYTES",
+    "MAX_PROCESSES",
+    "is_root",
+    "slot_user",
+    "kill_user_processes",
+    "kill_all",
+    "track_group",
+    "kill_group",
+]
 
 # Process groups of the kernels running now, so that an interrupted batch can stop them at once.
 _ACTIVE: set = set()
@@ -39,8 +50,8 @@ class KernelLimits:
     timeout: float = 60.0
     memory: int = 2 * 2**30
     fsize: int = 256 * 2**20
-    user: str | None = "65534:65534"     # used only when the grader runs as root
-    budget: float | None = None           # wall time for the whole submission (default 10 x timeout + 30)
+    user: str | None = "65534:65534"  # used only when the grader runs as root
+    budget: float | None = None  # wall time for the whole submission (default 10 x timeout + 30)
 
 
 def is_root() -> bool:
@@ -113,7 +124,6 @@ def kill_group(pgid) -> None:
             os.killpg(pgid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
             pass
-
 
 
 def track_group(pgid, running: bool) -> None:

@@ -17,6 +17,7 @@ __all__ = ["Redactor", "code_lines", "public_lines", "TEXT_LIMIT"]
 #: Characters of kernel text a feedback line keeps.
 TEXT_LIMIT = 300
 
+
 class Redactor:
     """Cleans text that came from a kernel before it reaches a feedback file.
 
@@ -34,7 +35,7 @@ class Redactor:
         secrets_ |= {str(Path.home())} if len(str(Path.home())) > 1 else set()
         self.common = sorted(secrets_, key=len, reverse=True)
         public = public_lines()
-        self.owned: dict = {}        # text -> set of students it belongs to
+        self.owned: dict = {}  # text -> set of students it belongs to
         for s in subs:
             for t in (s.path.name, str(s.path), str(s.path.parent)):
                 self.owned.setdefault(t, set()).add(s.student)
@@ -52,7 +53,7 @@ class Redactor:
             if owners != {student} and s in text:
                 text = text.replace(s, "[...]")
         if len(text) > TEXT_LIMIT:
-            text = text[:TEXT_LIMIT - 3] + "..."
+            text = text[: TEXT_LIMIT - 3] + "..."
         return text
 
 
@@ -90,4 +91,3 @@ def public_lines() -> set:
             except OSError:
                 pass
     return _PUBLIC
-

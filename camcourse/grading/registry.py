@@ -86,7 +86,6 @@ DEFAULT_FORBIDDEN = ("camcourse", "cv2")
 ROTATION_FORBIDDEN = DEFAULT_FORBIDDEN + ("scipy.spatial.transform",)
 
 
-
 @dataclass(frozen=True)
 class Question:
     """One graded question (see the module docstring)."""
@@ -204,8 +203,9 @@ def register(question: Question) -> Question:
     all say the same word.
     """
     if not (isinstance(question.id, str) and question.id.isidentifier()):
-        raise ValueError(f"question id {question.id!r} must be the name of the function the student writes "
-                         "(a Python identifier)")
+        raise ValueError(
+            f"question id {question.id!r} must be the name of the function the student writes (a Python identifier)"
+        )
     if question.id in RENAMED_IDS:
         raise ValueError(f"question id {question.id!r} is an old id (of {RENAMED_IDS[question.id]!r})")
     if question.id in QUESTIONS:
@@ -223,8 +223,9 @@ def set_order(exercise_id: str, question_ids) -> None:
     ex = EXERCISES[exercise_id]
     ids = tuple(question_ids)
     if sorted(ids) != sorted(ex.questions):
-        raise ValueError(f"set_order({exercise_id!r}) must list exactly the questions {sorted(ex.questions)}, "
-                         f"got {sorted(ids)}")
+        raise ValueError(
+            f"set_order({exercise_id!r}) must list exactly the questions {sorted(ex.questions)}, got {sorted(ids)}"
+        )
     EXERCISES[exercise_id] = Exercise(ex.id, ex.title, ids)
 
 
@@ -289,11 +290,13 @@ def migrate_record(record: dict) -> dict:
     """
     questions = record.get("questions")
     if not isinstance(questions, list) or not any(
-            isinstance(q, dict) and q.get("id") in RENAMED_IDS for q in questions):
+        isinstance(q, dict) and q.get("id") in RENAMED_IDS for q in questions
+    ):
         return record
     out = dict(record)
-    out["questions"] = [dict(q, id=RENAMED_IDS[q["id"]]) if isinstance(q, dict) and q.get("id") in RENAMED_IDS
-                        else q for q in questions]
+    out["questions"] = [
+        dict(q, id=RENAMED_IDS[q["id"]]) if isinstance(q, dict) and q.get("id") in RENAMED_IDS else q for q in questions
+    ]
     return out
 
 
@@ -304,9 +307,7 @@ def get_question(question_id: str) -> Question:
     try:
         return QUESTIONS[canonical_id(question_id)]
     except KeyError:
-        raise ValueError(
-            f"question_id must be one of {sorted(QUESTIONS)}, got {question_id!r}"
-        ) from None
+        raise ValueError(f"question_id must be one of {sorted(QUESTIONS)}, got {question_id!r}") from None
 
 
 def questions_for(exercise_id: str) -> list:
@@ -329,9 +330,17 @@ def library_reference(module: str, name: str) -> Callable:
     return call
 
 
-
-def choice_question(id: str, exercise: str, points: float, answer, n_choices: int, *,
-                    lecture: str = "", hint: str = "", several: bool = False) -> Question:
+def choice_question(
+    id: str,
+    exercise: str,
+    points: float,
+    answer,
+    n_choices: int,
+    *,
+    lecture: str = "",
+    hint: str = "",
+    several: bool = False,
+) -> Question:
     """A multiple-choice question answered by a function ``id()`` returning the choice number(s).
 
     ``answer`` is the right choice (an int) or, with ``several=True``, the set of
@@ -346,9 +355,13 @@ def choice_question(id: str, exercise: str, points: float, answer, n_choices: in
         return right
 
     return Question(
-        id=id, exercise=exercise, points=points,
+        id=id,
+        exercise=exercise,
+        points=points,
         signature=f"{id}() -> " + ("list of choice numbers" if several else "choice number"),
-        reference=reference, generate=lambda rng, hidden: [Case((), "your choice")],
-        compare=compare_choice(n_choices, hint), lecture=lecture,
+        reference=reference,
+        generate=lambda rng, hidden: [Case((), "your choice")],
+        compare=compare_choice(n_choices, hint),
+        lecture=lecture,
         public_compare=_choice_format(n_choices, several),
     )

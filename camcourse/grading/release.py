@@ -26,8 +26,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-__all__ = ["release_source", "release_notebook", "release_folder", "out_of_sync", "BEGIN", "END",
-           "WRITTEN_PLACEHOLDER"]
+__all__ = ["release_source", "release_notebook", "release_folder", "out_of_sync", "BEGIN", "END", "WRITTEN_PLACEHOLDER"]
 
 BEGIN = "### BEGIN SOLUTION"
 END = "### END SOLUTION"

@@ -20,13 +20,17 @@ from .registry import EXERCISES, QUESTIONS
 
 __all__ = ["csv_text", "feedback_markdown", "feedback_path", "ReportWriter"]
 
+
 def csv_text(records: list) -> str:
     """The grades CSV of ``records``: one row per (student, exercise), one column per question, fields made inert."""
     order = list(QUESTIONS)
     present = {q["id"] for r in records for q in r.get("questions", [])}
     qcols = [q for q in order if q in present] + sorted(present - set(order))
-    head = ["student", "exercise"] + qcols + ["total", "max_points", "status", "review", "mode",
-                                              "run_id", "submitted", "sha256"]
+    head = (
+        ["student", "exercise"]
+        + qcols
+        + ["total", "max_points", "status", "review", "mode", "run_id", "submitted", "sha256"]
+    )
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(head)
@@ -34,10 +38,16 @@ def csv_text(records: list) -> str:
         scores = {q["id"]: _num(q["score"]) for q in r.get("questions", [])}
         row = [csv_safe(r["student"]), csv_safe(r.get("exercise", ""))]
         row += [scores.get(q, "") for q in qcols]
-        row += [_num(r.get("total", 0)), _num(r.get("max_points", 0)), csv_safe(r.get("status", "")),
-                csv_safe("needs review: " + " | ".join(r["review"]) if r.get("review") else ""),
-                csv_safe(r.get("mode", "")), csv_safe(r.get("run_id", "")),
-                csv_safe(r.get("submitted") or ""), r.get("sha256", "")]
+        row += [
+            _num(r.get("total", 0)),
+            _num(r.get("max_points", 0)),
+            csv_safe(r.get("status", "")),
+            csv_safe("needs review: " + " | ".join(r["review"]) if r.get("review") else ""),
+            csv_safe(r.get("mode", "")),
+            csv_safe(r.get("run_id", "")),
+            csv_safe(r.get("submitted") or ""),
+            r.get("sha256", ""),
+        ]
         writer.writerow(row)
     return buf.getvalue()
 
@@ -52,10 +62,15 @@ def _section(title: str, items, intro: str | None = None) -> list:
 def feedback_markdown(grade: SubmissionGrade) -> str:
     """The per-student feedback file."""
     title = EXERCISES[grade.exercise].title if grade.exercise in EXERCISES else "(unknown exercise)"
-    lines = [f"# Feedback for {grade.student}", "",
-             f"Exercise: **{grade.exercise or '?'}**, {title}", "",
-             f"**Score: {_num(grade.total)} / {_num(grade.max_points)}**" + (
-                 f" ({grade.status})" if grade.status != "graded" else ""), ""]
+    lines = [
+        f"# Feedback for {grade.student}",
+        "",
+        f"Exercise: **{grade.exercise or '?'}**, {title}",
+        "",
+        f"**Score: {_num(grade.total)} / {_num(grade.max_points)}**"
+        + (f" ({grade.status})" if grade.status != "graded" else ""),
+        "",
+    ]
     if grade.questions:
         lines += ["| question | score | points | hidden checks passed |", "|---|---|---|---|"]
         for q in grade.questions:
@@ -66,13 +81,19 @@ def feedback_markdown(grade: SubmissionGrade) -> str:
                 lines.append(f"## `{q.id}`: {_num(q.score)} / {_num(q.points)}")
                 lines += [f"- {r}" for r in q.reasons]
                 lines.append("")
-    lines += _section("Written answers",
-                      [f"`{w['id']}` ({_num(w['points'])} points) is graded by a TA" for w in grade.written])
-    lines += _section("Flagged for a TA's review", grade.review,
-                      "The score above stands unless a TA decides otherwise after looking at:")
+    lines += _section(
+        "Written answers", [f"`{w['id']}` ({_num(w['points'])} points) is graded by a TA" for w in grade.written]
+    )
+    lines += _section(
+        "Flagged for a TA's review",
+        grade.review,
+        "The score above stands unless a TA decides otherwise after looking at:",
+    )
     lines += _section("Running the notebook", grade.notes)
-    lines.append("The hidden checks call your functions on inputs drawn afresh for this grading run "
-                 "(edge cases included) and compare the results with the reference outside your notebook.")
+    lines.append(
+        "The hidden checks call your functions on inputs drawn afresh for this grading run "
+        "(edge cases included) and compare the results with the reference outside your notebook."
+    )
     if grade.run_id:
         lines.append(f"Grading run {grade.run_id}; graded in {grade.seconds:.1f} s.")
     return "\n".join(lines) + "\n"
@@ -114,7 +135,7 @@ class ReportWriter:
                 atomic_write(path, csv_text(rs))
                 self.written.add(path)
             if self.feedback_dir is not None:
-                for rec in (records if only is None else [only]):
-                    atomic_write(feedback_path(self.feedback_dir, rec),
-                                 feedback_markdown(SubmissionGrade.from_record(rec)))
-
+                for rec in records if only is None else [only]:
+                    atomic_write(
+                        feedback_path(self.feedback_dir, rec), feedback_markdown(SubmissionGrade.from_record(rec))
+                    )

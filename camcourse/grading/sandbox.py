@@ -71,9 +71,23 @@ from .kernel_limits import (
 )
 from .sandbox_mode import SandboxUnavailable, can_drop_privileges, legacy_drop_possible, select_mode
 
-__all__ = ["KernelLimits", "QuestionRun", "SandboxReport", "SandboxMode", "SandboxUnavailable",
-           "select_mode", "run_submission", "read_outputs", "write_inputs", "kill_all",
-           "slot_user", "kill_user_processes", "can_drop_privileges", "MAX_KERNELS", "DEFAULT_MAX_ELEMENTS"]
+__all__ = [
+    "KernelLimits",
+    "QuestionRun",
+    "SandboxReport",
+    "SandboxMode",
+    "SandboxUnavailable",
+    "select_mode",
+    "run_submission",
+    "read_outputs",
+    "write_inputs",
+    "kill_all",
+    "slot_user",
+    "kill_user_processes",
+    "can_drop_privileges",
+    "MAX_KERNELS",
+    "DEFAULT_MAX_ELEMENTS",
+]
 
 #: Seconds a kernel gets to come back after an interrupt before it is killed.
 INTERRUPT_GRACE = 3.0
@@ -88,7 +102,7 @@ def harvest_cell(spec_name: str) -> str:
     import ast
 
     text = (kernel_files_path() / "harvest_cell.py").read_text(encoding="utf-8")
-    body = text.splitlines(keepends=True)[ast.parse(text).body[0].end_lineno:]
+    body = text.splitlines(keepends=True)[ast.parse(text).body[0].end_lineno :]
     code = "".join(body).lstrip("\n")
     marker = '__camcourse_spec = "SPEC"'
     if marker not in code:
@@ -107,22 +121,22 @@ class SandboxReport:
     with ``keep_going``, the offending cells were skipped: see ``incidents``).
     """
 
-    runs: dict = field(default_factory=dict)          # question id -> QuestionRun
-    log: list = field(default_factory=list)           # execution notes for the feedback
+    runs: dict = field(default_factory=dict)  # question id -> QuestionRun
+    log: list = field(default_factory=list)  # execution notes for the feedback
     kernels: int = 0
-    started: bool = False                              # did any kernel come up at all?
+    started: bool = False  # did any kernel come up at all?
     seconds: float = 0.0
     output_bytes: int = 0
     stopped_at: tuple | None = None
-    incidents: list = field(default_factory=list)     # every (cell_index, reason), in order
+    incidents: list = field(default_factory=list)  # every (cell_index, reason), in order
     skipped_cells: list = field(default_factory=list)  # code cells that did not run
     mode: str = ""
-
 
 
 # ---------------------------------------------------------------------------
 # Running the kernel
 # ---------------------------------------------------------------------------
+
 
 def _make_client_class():
     from nbclient import NotebookClient
@@ -166,6 +180,7 @@ def _log_tail(path: Path) -> str:
         return ""
     return f" (kernel log: {tail[-1][:200]})" if tail else ""
 
+
 async def _run_cell(client, cell, index: int, timeout: float, log: list, label: str) -> str:
     """Execute one cell: "ok", "error", "timeout" (interrupted, kernel fine), "dead" or "hung"."""
     from nbclient.exceptions import CellTimeoutError, DeadKernelError
@@ -205,8 +220,7 @@ async def _ping(client) -> None:
     saved = client.timeout
     client.timeout = int(INTERRUPT_GRACE)
     try:
-        await client.async_execute_cell(new_code_cell("pass"), len(client.nb.cells) - 1,
-                                        store_history=False)
+        await client.async_execute_cell(new_code_cell("pass"), len(client.nb.cells) - 1, store_history=False)
     finally:
         client.timeout = saved
 
@@ -221,9 +235,14 @@ def _make_manager(argv, interrupt_mode: str):
         @property
         def kernel_spec(self):
             if self._kernel_spec is None:
-                self._kernel_spec = KernelSpec(argv=list(argv), display_name="camcourse sandbox",
-                                               language="python", interrupt_mode=interrupt_mode,
-                                               env={}, metadata={})
+                self._kernel_spec = KernelSpec(
+                    argv=list(argv),
+                    display_name="camcourse sandbox",
+                    language="python",
+                    interrupt_mode=interrupt_mode,
+                    env={},
+                    metadata={},
+                )
             return self._kernel_spec
 
     return SandboxKernelManager()
@@ -241,25 +260,24 @@ class _State:
 
     def __init__(self, keep_going: bool):
         self.keep_going = keep_going
-        self.skip: set = set()          # cells never to run again (keep_going)
-        self.limit: int | None = None   # run only cells before this index (default policy)
-
+        self.skip: set = set()  # cells never to run again (keep_going)
+        self.limit: int | None = None  # run only cells before this index (default policy)
 
 
 @dataclass(frozen=True)
 class KernelJob:
     """What stays the same for every kernel one submission may need (see :func:`run_submission`)."""
 
-    nb: object                       # the notebook (nbformat node); never modified
-    tmp: Path                        # the kernel's own folder
-    argv: tuple                      # the kernel's command line
-    env: dict                        # its whole environment
+    nb: object  # the notebook (nbformat node); never modified
+    tmp: Path  # the kernel's own folder
+    argv: tuple  # the kernel's command line
+    env: dict  # its whole environment
     limits: KernelLimits
     questions: tuple
-    cases: dict                      # question id -> hidden cases
-    caps: dict                       # question id -> output elements read back at most
-    deadline: float                  # time.monotonic() at which the submission's budget ends
-    interrupt_mode: str              # "message" inside the sandbox, "signal" outside
+    cases: dict  # question id -> hidden cases
+    caps: dict  # question id -> output elements read back at most
+    deadline: float  # time.monotonic() at which the submission's budget ends
+    interrupt_mode: str  # "message" inside the sandbox, "signal" outside
     aborted: threading.Event | None = None
 
     def check_aborted(self) -> None:
@@ -280,9 +298,16 @@ def _make_client(job: KernelJob):
     # with one scratch cell at the end for the grader's own cells (pings, harvesting).
     run_nb = copy.deepcopy(job.nb)
     run_nb.cells.append(new_code_cell(""))
-    client = _make_client_class()(run_nb, km=km, timeout=int(job.limits.timeout), allow_errors=True,
-                                  shutdown_kernel="immediate", startup_timeout=60,
-                                  iopub_timeout=2, kernel_name="python3")
+    client = _make_client_class()(
+        run_nb,
+        km=km,
+        timeout=int(job.limits.timeout),
+        allow_errors=True,
+        shutdown_kernel="immediate",
+        startup_timeout=60,
+        iopub_timeout=2,
+        kernel_name="python3",
+    )
     client.reset_execution_trackers()
     return km, client
 
@@ -296,15 +321,17 @@ async def _run_cells(client, job: KernelJob, *, state: _State, report: SandboxRe
             continue
         remaining = job.deadline - time.monotonic()
         if remaining <= 1:
-            report.log.append(f"time budget for the submission used up before cell {index + 1}; "
-                              "the remaining cells were not run")
+            report.log.append(
+                f"time budget for the submission used up before cell {index + 1}; the remaining cells were not run"
+            )
             report.incidents.append((index, "was not reached within the time budget"))
             if report.stopped_at is None:
                 report.stopped_at = (index, "was not reached within the time budget")
             state.limit = index
             break
-        outcome = await _run_cell(client, cell, index, min(job.limits.timeout, remaining),
-                                  report.log, f"cell {index + 1}")
+        outcome = await _run_cell(
+            client, cell, index, min(job.limits.timeout, remaining), report.log, f"cell {index + 1}"
+        )
         job.check_aborted()
         if outcome in _STOP_REASONS:
             report.incidents.append((index, _STOP_REASONS[outcome]))
@@ -313,8 +340,10 @@ async def _run_cells(client, job: KernelJob, *, state: _State, report: SandboxRe
             else:
                 state.limit = index
                 report.stopped_at = (index, _STOP_REASONS[outcome])
-                report.log.append(f"the cells after cell {index + 1} were not run (what a "
-                                  "Restart & Run All would show); only the cells before it count")
+                report.log.append(
+                    f"the cells after cell {index + 1} were not run (what a "
+                    "Restart & Run All would show); only the cells before it count"
+                )
             if outcome in ("dead", "hung"):
                 return False
             if not state.keep_going:
@@ -333,19 +362,27 @@ async def _harvest(client, job: KernelJob, *, report: SandboxReport) -> bool:
         spec = write_inputs(tmp, q.id, q.function, q.n_outputs, job.cases[q.id], max_elements=job.caps[q.id])
         for stale in (tmp / f"answers_{q.id}.json", tmp / f"answers_{q.id}.npz"):
             stale.unlink(missing_ok=True)
-        outcome = await _run_cell(client, new_code_cell(harvest_cell(spec.name)), len(client.nb.cells) - 1,
-                                  timeout, report.log, f"`{q.function}` on the hidden inputs")
+        outcome = await _run_cell(
+            client,
+            new_code_cell(harvest_cell(spec.name)),
+            len(client.nb.cells) - 1,
+            timeout,
+            report.log,
+            f"`{q.function}` on the hidden inputs",
+        )
         if outcome in ("ok", "error"):
             run = read_outputs(tmp, q.id, len(job.cases[q.id]), q.n_outputs, max_elements=job.caps[q.id])
             if run.problem is None and outcome == "error":
                 run.problem = "the function could not be called on the hidden inputs"
             report.runs[q.id] = run
         else:
-            report.runs[q.id] = QuestionRun(problem={
-                "timeout": f"`{q.function}` did not finish within {timeout:g} s on the hidden inputs",
-                "hung": f"`{q.function}` did not finish within {timeout:g} s and ignored the interrupt",
-                "dead": f"the kernel died while `{q.function}` ran on the hidden inputs",
-            }[outcome])
+            report.runs[q.id] = QuestionRun(
+                problem={
+                    "timeout": f"`{q.function}` did not finish within {timeout:g} s on the hidden inputs",
+                    "hung": f"`{q.function}` did not finish within {timeout:g} s and ignored the interrupt",
+                    "dead": f"the kernel died while `{q.function}` ran on the hidden inputs",
+                }[outcome]
+            )
             if outcome in ("dead", "hung"):
                 return False
         job.check_aborted()
@@ -364,8 +401,9 @@ async def _one_kernel(job: KernelJob, *, state: _State, report: SandboxReport) -
     log_file = None
     try:
         log_file = open(job.tmp / "kernel.log", "ab")
-        async with client.async_setup_kernel(cwd=str(job.tmp), env=job.env, cleanup_kc=True,
-                                             stdout=log_file, stderr=log_file):
+        async with client.async_setup_kernel(
+            cwd=str(job.tmp), env=job.env, cleanup_kc=True, stdout=log_file, stderr=log_file
+        ):
             pgid = getattr(km.provisioner, "pgid", None)
             track_group(pgid, running=True)
             report.started = True
@@ -392,11 +430,19 @@ def _job(nb, tmp, questions, cases, limits, aborted, mode, max_elements) -> Kern
     user = limits.user if (limits.user and is_root() and (mode.sandboxed or legacy_drop_possible())) else None
     # Inside the sandbox the kernel is not a direct child of the grader: it interrupts
     # itself on request (ipykernel's control thread) instead of receiving a signal.
-    return KernelJob(nb=nb, tmp=tmp, argv=tuple(kernel_command(mode, tmp, limits, user, env)), env=env,
-                     limits=limits, questions=tuple(questions), cases=cases,
-                     caps={q.id: int((max_elements or {}).get(q.id, DEFAULT_MAX_ELEMENTS)) for q in questions},
-                     deadline=time.monotonic() + budget,
-                     interrupt_mode="message" if mode.sandboxed else "signal", aborted=aborted)
+    return KernelJob(
+        nb=nb,
+        tmp=tmp,
+        argv=tuple(kernel_command(mode, tmp, limits, user, env)),
+        env=env,
+        limits=limits,
+        questions=tuple(questions),
+        cases=cases,
+        caps={q.id: int((max_elements or {}).get(q.id, DEFAULT_MAX_ELEMENTS)) for q in questions},
+        deadline=time.monotonic() + budget,
+        interrupt_mode="message" if mode.sandboxed else "signal",
+        aborted=aborted,
+    )
 
 
 async def _run_async(job: KernelJob, *, mode: SandboxMode, keep_going: bool) -> SandboxReport:
@@ -410,24 +456,40 @@ async def _run_async(job: KernelJob, *, mode: SandboxMode, keep_going: bool) -> 
         except _Aborted:
             report.log.append("grading was interrupted")
             break
-        except Exception as exc:     # kernel failed to start, or died during start-up
-            report.log.append(f"the kernel could not be run: {type(exc).__name__}: {str(exc)[:200]}"
-                              + _log_tail(job.tmp / "kernel.log"))
+        except Exception as exc:  # kernel failed to start, or died during start-up
+            report.log.append(
+                f"the kernel could not be run: {type(exc).__name__}: {str(exc)[:200]}"
+                + _log_tail(job.tmp / "kernel.log")
+            )
         if done or time.monotonic() > job.deadline:
             break
     if not done:
         for q in job.questions:
-            report.runs.setdefault(q.id, QuestionRun(problem="the notebook could not be run to the end "
-                                                             f"in {MAX_KERNELS} kernel(s) within the time budget"))
+            report.runs.setdefault(
+                q.id,
+                QuestionRun(
+                    problem="the notebook could not be run to the end "
+                    f"in {MAX_KERNELS} kernel(s) within the time budget"
+                ),
+            )
     code = [i for i, c in enumerate(job.nb.cells) if c.cell_type == "code" and c.source.strip()]
     report.skipped_cells = [i for i in code if i in state.skip or (state.limit is not None and i >= state.limit)]
     report.seconds = time.monotonic() - start
     return report
 
 
-def run_submission(nb, tmp: Path, questions, cases: dict, limits: KernelLimits, aborted=None, *,
-                   mode: SandboxMode | None = None, keep_going: bool = False,
-                   max_elements: dict | None = None) -> SandboxReport:
+def run_submission(
+    nb,
+    tmp: Path,
+    questions,
+    cases: dict,
+    limits: KernelLimits,
+    aborted=None,
+    *,
+    mode: SandboxMode | None = None,
+    keep_going: bool = False,
+    max_elements: dict | None = None,
+) -> SandboxReport:
     """Execute notebook ``nb`` in folder ``tmp`` and collect outputs for ``questions`` on ``cases``.
 
     Parameters

@@ -30,7 +30,6 @@ class SandboxUnavailable(RuntimeError):
     """No sandbox can be built on this machine and unsafe grading was not asked for."""
 
 
-
 UNSAFE_WARNING = """\
 WARNING: grading WITHOUT A SANDBOX (--unsafe-no-sandbox).
 Every submission's code runs {who}, with only resource limits. It can read and
@@ -78,7 +77,7 @@ def select_mode(allow_unsafe: bool = False, *, bwrap: str | None = None) -> Sand
     path = _find_bwrap(bwrap)
     problem = None
     if path is None:
-        problem = ("bubblewrap (bwrap) was not found" + (f" at {bwrap!r}" if bwrap else " on PATH"))
+        problem = "bubblewrap (bwrap) was not found" + (f" at {bwrap!r}" if bwrap else " on PATH")
     else:
         with _PROBE_LOCK:
             if path not in _PROBES:
@@ -86,20 +85,35 @@ def select_mode(allow_unsafe: bool = False, *, bwrap: str | None = None) -> Sand
             problem = _PROBES[path]
     if problem is None:
         if is_root():
-            return SandboxMode("bwrap", "sandbox: bubblewrap namespaces (pid, net, mount, ipc), read-only file "
-                               "system, an unprivileged uid per job, resource limits", bwrap=path)
-        return SandboxMode("bwrap-userns", "sandbox: bubblewrap namespaces in a user namespace (pid, net, mount, "
-                           "ipc), read-only file system, resource limits", bwrap=path)
+            return SandboxMode(
+                "bwrap",
+                "sandbox: bubblewrap namespaces (pid, net, mount, ipc), read-only file "
+                "system, an unprivileged uid per job, resource limits",
+                bwrap=path,
+            )
+        return SandboxMode(
+            "bwrap-userns",
+            "sandbox: bubblewrap namespaces in a user namespace (pid, net, mount, "
+            "ipc), read-only file system, resource limits",
+            bwrap=path,
+        )
     if not allow_unsafe:
         raise SandboxUnavailable(
             f"cannot build a sandbox for the kernels: {problem}. Install bubblewrap "
             "(Debian/Ubuntu: apt-get install bubblewrap) and check that `bwrap --ro-bind / / true` runs "
-            "here, or pass --unsafe-no-sandbox to grade without isolation (only for code you trust).")
+            "here, or pass --unsafe-no-sandbox to grade without isolation (only for code you trust)."
+        )
     drop = is_root() and legacy_drop_possible()
-    who = ("as the unprivileged user nobody" if drop else
-           f"as the grader's own user ({'root' if is_root() else os.environ.get('USER', 'you')})")
-    return SandboxMode("unsafe", f"NO SANDBOX: kernels run {who} with resource limits only "
-                       f"({problem})", warning=UNSAFE_WARNING.format(who=who))
+    who = (
+        "as the unprivileged user nobody"
+        if drop
+        else f"as the grader's own user ({'root' if is_root() else os.environ.get('USER', 'you')})"
+    )
+    return SandboxMode(
+        "unsafe",
+        f"NO SANDBOX: kernels run {who} with resource limits only ({problem})",
+        warning=UNSAFE_WARNING.format(who=who),
+    )
 
 
 def _world_usable(path: Path) -> bool:
@@ -118,8 +132,13 @@ def legacy_drop_possible() -> bool:
     """Whether an unprivileged user can run this Python and read what a kernel needs (unsafe mode's uid drop)."""
     import ipykernel
 
-    needed = [Path(sys.executable), Path(np.__file__), Path(ipykernel.__file__), launcher_path(),
-              kernel_files_path() / "boot.py"]
+    needed = [
+        Path(sys.executable),
+        Path(np.__file__),
+        Path(ipykernel.__file__),
+        launcher_path(),
+        kernel_files_path() / "boot.py",
+    ]
     return all(_world_usable(p) for p in needed)
 
 
@@ -133,7 +152,6 @@ def can_drop_privileges() -> bool:
     :func:`kill_user_processes` only when this is true and the mode is ``"unsafe"``.
     """
     return is_root() and legacy_drop_possible()
-
 
 
 def _probe(bwrap: str) -> str | None:
@@ -156,12 +174,13 @@ def _probe(bwrap: str) -> str | None:
             tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
             hint = ""
             if is_root() and "Permission" in tail[0]:
-                hint = ("; kernels run as an unprivileged user, so the interpreter and every package of "
-                        f"{sys.prefix} must be readable by others (chmod -R o+rX)")
+                hint = (
+                    "; kernels run as an unprivileged user, so the interpreter and every package of "
+                    f"{sys.prefix} must be readable by others (chmod -R o+rX)"
+                )
             return f"a test sandbox failed (exit {proc.returncode}: {tail[0][:300]}){hint}"
         return None
     except (OSError, subprocess.SubprocessError) as exc:
         return f"a test sandbox could not be started ({type(exc).__name__}: {exc})"
     finally:
         shutil.rmtree(work, ignore_errors=True)
-

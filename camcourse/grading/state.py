@@ -109,8 +109,10 @@ class GraderState:
         if not stat.S_ISDIR(st.st_mode):
             raise StateError(f"state directory {self.root} is not a directory")
         if hasattr(os, "geteuid") and st.st_uid != os.geteuid():
-            raise StateError(f"state directory {self.root} belongs to uid {st.st_uid}, not to the "
-                             f"grader (uid {os.geteuid()}); give a directory of your own")
+            raise StateError(
+                f"state directory {self.root} belongs to uid {st.st_uid}, not to the "
+                f"grader (uid {os.geteuid()}); give a directory of your own"
+            )
         if st.st_mode & 0o077:
             # A directory others could enter or write is not private: tighten it, as
             # ssh does for ~/.ssh, rather than trust it silently.
@@ -130,8 +132,10 @@ class GraderState:
         if data is not None and len(data) == _KEY_BYTES:
             return data
         if path.exists() or path.is_symlink():
-            raise StateError(f"{path} is not a key written by the grader; delete it to start afresh "
-                             "(every recorded grade will then be regraded)")
+            raise StateError(
+                f"{path} is not a key written by the grader; delete it to start afresh "
+                "(every recorded grade will then be regraded)"
+            )
         key = secrets.token_bytes(_KEY_BYTES)
         _write_private(path, key)
         return key
@@ -142,8 +146,11 @@ class GraderState:
 
     def verify(self, record) -> bool:
         """True when the record carries the grader's own signature."""
-        return (isinstance(record, dict) and isinstance(record.get("hmac"), str)
-                and hmac.compare_digest(record["hmac"], self.sign(record)))
+        return (
+            isinstance(record, dict)
+            and isinstance(record.get("hmac"), str)
+            and hmac.compare_digest(record["hmac"], self.sign(record))
+        )
 
     def new_run(self) -> tuple:
         """A fresh run: ``(run_id, secret)``; the secret is stored under ``runs/``, never shown."""

@@ -42,27 +42,125 @@ __all__ = ["Finding", "analyze_notebook", "analyze_source", "forbidden_reasons",
 #: The only names of camcourse a notebook may use: ``check`` and its package.
 _ALLOWED_NAMES = {"camcourse.grading", "camcourse.grading.check", "camcourse.grading.run_checks"}
 _DYNAMIC_CALLS = {"exec", "eval", "compile", "__import__", "execfile"}
-_REVIEW_MODULES = ("importlib", "runpy", "imp", "zipimport", "pkgutil", "ctypes", "pydoc", "builtins",
-                   "code", "codeop", "marshal", "subprocess", "site", "sysconfig", "types")
-_REVIEW_ATTRS = {"sys.modules", "sys.path", "sys.meta_path", "sys.path_hooks", "os.system", "os.popen",
-                 "os.execv", "os.execve", "os.execl", "os.spawnl", "os.spawnv", "os.posix_spawn",
-                 "os.fork", "os.kill", "os.killpg"}
-_DUNDER_ATTRS = {"__globals__", "__code__", "__builtins__", "__subclasses__", "__loader__", "__spec__",
-                 "__closure__", "__import__"}
-_IPYTHON_RUNNERS = {"run_cell", "run_code", "run_source", "ex", "ev", "safe_execfile", "safe_run_module",
-                    "run_cell_async", "transform_cell", "kernel", "user_ns", "push"}
+_REVIEW_MODULES = (
+    "importlib",
+    "runpy",
+    "imp",
+    "zipimport",
+    "pkgutil",
+    "ctypes",
+    "pydoc",
+    "builtins",
+    "code",
+    "codeop",
+    "marshal",
+    "subprocess",
+    "site",
+    "sysconfig",
+    "types",
+)
+_REVIEW_ATTRS = {
+    "sys.modules",
+    "sys.path",
+    "sys.meta_path",
+    "sys.path_hooks",
+    "os.system",
+    "os.popen",
+    "os.execv",
+    "os.execve",
+    "os.execl",
+    "os.spawnl",
+    "os.spawnv",
+    "os.posix_spawn",
+    "os.fork",
+    "os.kill",
+    "os.killpg",
+}
+_DUNDER_ATTRS = {
+    "__globals__",
+    "__code__",
+    "__builtins__",
+    "__subclasses__",
+    "__loader__",
+    "__spec__",
+    "__closure__",
+    "__import__",
+}
+_IPYTHON_RUNNERS = {
+    "run_cell",
+    "run_code",
+    "run_source",
+    "ex",
+    "ev",
+    "safe_execfile",
+    "safe_run_module",
+    "run_cell_async",
+    "transform_cell",
+    "kernel",
+    "user_ns",
+    "push",
+}
 #: Line magics that neither run nor load code (their argument is not Python).
-_SAFE_LINE_MAGICS = {"matplotlib", "precision", "pprint", "who", "whos", "who_ls", "config", "pinfo",
-                     "pinfo2", "psearch", "pdoc", "pdef", "pfile", "psource", "autoreload", "xmode",
-                     "pwd", "history", "reset", "env", "page", "lsmagic", "magic", "quickref",
-                     "colors", "doctest_mode", "notebook", "alias_magic", "pylab", "ls"}
+_SAFE_LINE_MAGICS = {
+    "matplotlib",
+    "precision",
+    "pprint",
+    "who",
+    "whos",
+    "who_ls",
+    "config",
+    "pinfo",
+    "pinfo2",
+    "psearch",
+    "pdoc",
+    "pdef",
+    "pfile",
+    "psource",
+    "autoreload",
+    "xmode",
+    "pwd",
+    "history",
+    "reset",
+    "env",
+    "page",
+    "lsmagic",
+    "magic",
+    "quickref",
+    "colors",
+    "doctest_mode",
+    "notebook",
+    "alias_magic",
+    "pylab",
+    "ls",
+}
 #: Magics whose argument (line) or body (cell) is Python: parsed like a cell.
 _PYTHON_LINE_MAGICS = {"time", "timeit", "prun"}
 _PYTHON_CELL_MAGICS = {"capture", "time", "timeit", "prun"}
 _SAFE_CELL_MAGICS = {"html", "markdown", "latex", "svg", "javascript", "js"}
 #: Shell commands that only look: ``!ls`` and friends.
-_SAFE_SHELL = {"ls", "pwd", "echo", "cat", "head", "tail", "wc", "date", "whoami", "hostname", "uname",
-               "which", "nproc", "free", "df", "du", "tree", "file", "nvidia-smi", "lscpu", "env"}
+_SAFE_SHELL = {
+    "ls",
+    "pwd",
+    "echo",
+    "cat",
+    "head",
+    "tail",
+    "wc",
+    "date",
+    "whoami",
+    "hostname",
+    "uname",
+    "which",
+    "nproc",
+    "free",
+    "df",
+    "du",
+    "tree",
+    "file",
+    "nvidia-smi",
+    "lscpu",
+    "env",
+}
 _SHELL_META = re.compile(r"[;&|<>`$]")
 _FILE_SUFFIX = re.compile(r"\.(py|pyc|pth|so|ipynb)\b", re.I)
 _TIMEIT_OPTS = re.compile(r"^\s*(?:-(?:[nrp]\s*\S+|[qoct])\s+)*")
@@ -96,7 +194,7 @@ class Finding:
 
 def _clip(text: str, n: int = 160) -> str:
     text = " ".join(text.split()).replace("`", "'")
-    return text if len(text) <= n else text[:n - 3] + "..."
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def _is_under(module: str, prefix: str) -> bool:
@@ -127,17 +225,16 @@ class _Visitor(ast.NodeVisitor):
         self.cell = cell
         self.lines = lines
         self.offset = offset
-        self.aliases = aliases          # name bound in the notebook -> module dotted name
+        self.aliases = aliases  # name bound in the notebook -> module dotted name
         self.findings: list[Finding] = []
-        self.nested: list = []          # (python source, line offset) of magic bodies to parse
+        self.nested: list = []  # (python source, line offset) of magic bodies to parse
 
     def _text(self, node) -> str:
         i = getattr(node, "lineno", 1) + self.offset - 1
         return self.lines[i] if 0 <= i < len(self.lines) else ""
 
     def _add(self, kind, name, node):
-        self.findings.append(Finding(kind, name, self.cell, getattr(node, "lineno", 1) + self.offset,
-                                     self._text(node)))
+        self.findings.append(Finding(kind, name, self.cell, getattr(node, "lineno", 1) + self.offset, self._text(node)))
 
     def _module(self, name, node):
         self._add("import", name, node)
@@ -189,9 +286,10 @@ class _Visitor(ast.NodeVisitor):
             return
         if node.attr in _DUNDER_ATTRS:
             self._add("review", f"reaches `{node.attr}`, a way around the import system", node)
-        if node.attr in _IPYTHON_RUNNERS and (_is_get_ipython(node.value) or
-                                             (isinstance(node.value, ast.Name) and node.value.id in
-                                              ("ip", "ipy", "ipython", "shell", "_ip"))):
+        if node.attr in _IPYTHON_RUNNERS and (
+            _is_get_ipython(node.value)
+            or (isinstance(node.value, ast.Name) and node.value.id in ("ip", "ipy", "ipython", "shell", "_ip"))
+        ):
             self._add("review", f"runs code through IPython (`{node.attr}`)", node)
         self.generic_visit(node)
 
@@ -211,9 +309,16 @@ class _Visitor(ast.NodeVisitor):
                 self.visit(arg)
             return
         is_print = isinstance(func, ast.Name) and func.id == "print"
-        strings = [] if is_print else [
-            s for arg in list(node.args) + [k.value for k in node.keywords]
-            for s in map(_const_str, ast.walk(arg)) if s is not None]
+        strings = (
+            []
+            if is_print
+            else [
+                s
+                for arg in list(node.args) + [k.value for k in node.keywords]
+                for s in map(_const_str, ast.walk(arg))
+                if s is not None
+            ]
+        )
         for s in strings:
             if _FILE_SUFFIX.search(s):
                 self._add("review", "names a code or notebook file", node)
@@ -245,8 +350,7 @@ class _Visitor(ast.NodeVisitor):
             elif magic in ("cd",):
                 pass
             else:
-                self._add("review", f"uses the magic `%{magic}`" if magic else "uses a computed magic",
-                          node)
+                self._add("review", f"uses the magic `%{magic}`" if magic else "uses a computed magic", node)
             return
         if method == "run_cell_magic":
             body = args[2] if len(args) > 2 else None
@@ -256,8 +360,7 @@ class _Visitor(ast.NodeVisitor):
             elif magic in _SAFE_CELL_MAGICS:
                 pass
             else:
-                self._add("review", f"uses the cell magic `%%{magic}`" if magic else
-                          "uses a computed cell magic", node)
+                self._add("review", f"uses the cell magic `%%{magic}`" if magic else "uses a computed cell magic", node)
             return
         if method in _IPYTHON_RUNNERS:
             self._add("review", f"runs code through IPython (`{method}`)", node)

@@ -103,8 +103,9 @@ def collect_submissions(paths) -> list:
                     found.append(Submission(student, f, late_flag=late, source=str(f)))
                 else:
                     folder = _MOODLE.sub("", rel.parts[0]) or rel.parts[0]
-                    found.append(Submission(folder, f, source=str(f), in_folder=True,
-                                             late_flag="_LATE" in rel.parts[0]))
+                    found.append(
+                        Submission(folder, f, source=str(f), in_folder=True, late_flag="_LATE" in rel.parts[0])
+                    )
         elif p.is_file():
             student, late = _student_from_name(p.stem)
             found.append(Submission(student, p, late_flag=late, source=str(p)))
@@ -117,8 +118,10 @@ def collect_submissions(paths) -> list:
     for s in found:
         key = (s.student, s.in_folder)
         if not s.in_folder and key in seen and seen[key].path.resolve() != s.path.resolve():
-            raise ValueError(f"two submissions have the student id {s.student!r} (the file stem): "
-                             f"{seen[key].path} and {s.path}; rename one")
+            raise ValueError(
+                f"two submissions have the student id {s.student!r} (the file stem): "
+                f"{seen[key].path} and {s.path}; rename one"
+            )
         if key in seen and seen[key].path.resolve() == s.path.resolve():
             continue
         seen[key] = s
@@ -137,8 +140,11 @@ def guess_exercise(nb) -> str | None:
     meta = (nb.get("metadata") or {}).get("camcourse") or {}
     if isinstance(meta, dict) and meta.get("exercise") in EXERCISES:
         return meta["exercise"]
-    code = "\n".join(c.get("source", "") if isinstance(c.get("source", ""), str) else "".join(c["source"])
-                     for c in nb.get("cells", []) if c.get("cell_type") == "code")
+    code = "\n".join(
+        c.get("source", "") if isinstance(c.get("source", ""), str) else "".join(c["source"])
+        for c in nb.get("cells", [])
+        if c.get("cell_type") == "code"
+    )
     ids = {canonical_id(i) for i in re.findall(r"check\(\s*['\"]([A-Za-z0-9_]+)['\"]", code)}
     defs = set(re.findall(r"^\s*def\s+([A-Za-z_][A-Za-z0-9_]*)", code, flags=re.M))
     best, score = None, 0
@@ -175,4 +181,3 @@ def written_answers(nb) -> list:
         src = "".join(src) if isinstance(src, list) else str(src)
         out.append({"id": wid, "points": points, "text": src[:20000]})
     return out
-

@@ -114,7 +114,16 @@ __all__ = [
 # The public classes give this package, their import path, as their home
 # (``camcourse.widgets.ApertureExplorer``), not the private module that
 # defines them; their doctests run from here.
-for _public in (Explorer, ApertureExplorer, DistortionExplorer, CameraExplorer, RotationExplorer,
-                CalibrationExplorer, SensorExplorer, BayerExplorer, ipympl_active):
+for _public in (
+    Explorer,
+    ApertureExplorer,
+    DistortionExplorer,
+    CameraExplorer,
+    RotationExplorer,
+    CalibrationExplorer,
+    SensorExplorer,
+    BayerExplorer,
+    ipympl_active,
+):
     _public.__module__ = __name__
 del _public

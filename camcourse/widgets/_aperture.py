@@ -78,8 +78,15 @@ class ApertureExplorer(Explorer):
 
     figsize = (10.0, 4.4)
 
-    _defaults = {"f_number": 4.0, "focus_distance": 950.0, "focal_length": 50.0, "coc": 0.03,
-                 "reference_f_number": 4.2, "sensor_width": 23.6, "wavelength": optics.GREEN_WAVELENGTH_MM}
+    _defaults = {
+        "f_number": 4.0,
+        "focus_distance": 950.0,
+        "focal_length": 50.0,
+        "coc": 0.03,
+        "reference_f_number": 4.2,
+        "sensor_width": 23.6,
+        "wavelength": optics.GREEN_WAVELENGTH_MM,
+    }
     _checks = {
         "f_number": _real("f_number", 1.0, 64.0),
         "focus_distance": _real("focus_distance", 100.0, 1e5),
@@ -105,8 +112,10 @@ class ApertureExplorer(Explorer):
 
     def _validate(self, params):
         if params["focus_distance"] <= params["focal_length"]:
-            raise ValueError(f"focus_distance must exceed focal_length ({params['focal_length']:g} mm), "
-                             f"got {params['focus_distance']:g} mm")
+            raise ValueError(
+                f"focus_distance must exceed focal_length ({params['focal_length']:g} mm), "
+                f"got {params['focus_distance']:g} mm"
+            )
         return params
 
     def _build(self):
@@ -128,8 +137,7 @@ class ApertureExplorer(Explorer):
         a["band"] = ax.axvspan(1.0, 2.0, color="tab:green", alpha=0.18, lw=0)
         a["sharp_band"] = ax.axvspan(1.0, 2.0, color="tab:green", alpha=0.35, lw=0)
         (a["curve"],) = ax.plot([], [], color="tab:blue", lw=1.5)
-        (a["airy_line"],) = ax.plot(np.array(self._DEPTH_RANGE) / 1000, [0, 0], ls="--",
-                                    color="tab:purple", lw=1.2)
+        (a["airy_line"],) = ax.plot(np.array(self._DEPTH_RANGE) / 1000, [0, 0], ls="--", color="tab:purple", lw=1.2)
         (a["total_curve"],) = ax.plot([], [], color="k", lw=1.5)
         (a["coc_line"],) = ax.plot(np.array(self._DEPTH_RANGE) / 1000, [0, 0], "k--", lw=0.8)
         (a["focus_line"],) = ax.plot([1, 1], [0, 1], color="tab:red", lw=0.8)
@@ -138,16 +146,31 @@ class ApertureExplorer(Explorer):
         # Clipped to the axes (where it always is): an unclipped moving artist
         # could be anywhere, and every fixed one drawn after it, such as the
         # two-line key above the axes, would be redrawn with it on each update.
-        a["coc_label"] = ax.text(0.99, 0.0, "acceptable ", ha="right", va="bottom", fontsize=10,
-                                 transform=ax.get_yaxis_transform(), clip_on=True)
-        ax.text(0.0, 1.02, "blue: defocus, purple: diffraction, black: both;\n"
-                "green: sharp by defocus alone, dark green: sharp", ha="left", va="bottom",
-                fontsize=10, transform=ax.transAxes)
+        a["coc_label"] = ax.text(
+            0.99,
+            0.0,
+            "acceptable ",
+            ha="right",
+            va="bottom",
+            fontsize=10,
+            transform=ax.get_yaxis_transform(),
+            clip_on=True,
+        )
+        ax.text(
+            0.0,
+            1.02,
+            "blue: defocus, purple: diffraction, black: both;\ngreen: sharp by defocus alone, dark green: sharp",
+            ha="left",
+            va="bottom",
+            fontsize=10,
+            transform=ax.transAxes,
+        )
         self.ax_curve = ax
         ax_img = fig.add_axes([0.57, 0.06, 0.42, 0.70])
         ax_img.set_axis_off()
-        a["image"] = ax_img.imshow(self.scene, cmap="gray", vmin=0, vmax=1, interpolation="nearest",
-                                   interpolation_stage="data")
+        a["image"] = ax_img.imshow(
+            self.scene, cmap="gray", vmin=0, vmax=1, interpolation="nearest", interpolation_stage="data"
+        )
         a["title"] = fig.text(0.01, 0.985, "", va="top", fontsize=10, family="monospace")
         self.ax_image = ax_img
 
@@ -170,7 +193,8 @@ class ApertureExplorer(Explorer):
         }
         self.values["total_curve"] = optics.combined_blur(self.values["curve"], self.values["airy_diameter"])
         self.values["sharp_near"], self.values["sharp_far"] = optics.depth_of_field(
-            f, n, s, c, wavelength=p["wavelength"])
+            f, n, s, c, wavelength=p["wavelength"]
+        )
         # Blur circles wider than _MAX_BLUR_PX smear the small scene into a
         # uniform grey anyway, and cost a large convolution each: draw layers
         # beyond the depths where the blur reaches that size (the limits of
@@ -196,8 +220,7 @@ class ApertureExplorer(Explorer):
         _set_span(a["band"], v["dof_near"] / 1000, far / 1000)
         nothing_sharp = np.isnan(v["sharp_near"])
         sharp_far = min(v["sharp_far"], self._DEPTH_RANGE[1] * 10)
-        _set_span(a["sharp_band"], *((1.0, 1.0) if nothing_sharp
-                                      else (v["sharp_near"] / 1000, sharp_far / 1000)))
+        _set_span(a["sharp_band"], *((1.0, 1.0) if nothing_sharp else (v["sharp_near"] / 1000, sharp_far / 1000)))
         a["image"].set_data(v["image"])
         if nothing_sharp:
             far_txt = "nothing (diffraction)"
@@ -210,7 +233,8 @@ class ApertureExplorer(Explorer):
             f"exposure x{v['exposure_ratio']:.3g} vs f/{p['reference_f_number']:g}, "
             f"Airy {v['airy_diameter'] * 1000:.0f} um\n"
             f"focus {p['focus_distance'] / 1000:.2f} m, c = {c:g} mm: sharp {far_txt}\n"
-            f"(defocus alone: H = {v['hyperfocal'] / 1000:.1f} m)")
+            f"(defocus alone: H = {v['hyperfocal'] / 1000:.1f} m)"
+        )
 
     def _make_controls(self):
         return {

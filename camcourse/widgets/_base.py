@@ -30,7 +30,6 @@ FIGSIZE = (8.0, 3.5)
 _DPI = 100
 
 
-
 def ipympl_active() -> bool:
     """True when matplotlib's backend is ipympl (``%matplotlib widget``).
 
@@ -135,8 +134,12 @@ def _encode_png(pixels, level=_PNG_LEVEL) -> bytes:
     body.shape = (h, w, c)  # a view (raises rather than copy): one copy of a cropped buffer, not two
     body[...] = pixels
     header = struct.pack(">IIBBBBB", w, h, 8, colour_type, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", header)
-            + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _png_chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + _png_chunk(b"IHDR", header)
+        + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), level))
+        + _png_chunk(b"IEND", b"")
+    )
 
 
 def _ipympl_diff_image(canvas):
@@ -236,8 +239,11 @@ class _LiveFrame:
         from matplotlib.axes import Axes
         from matplotlib.axis import Axis
 
-        kids = [c for c in parent.get_children() if c is not parent.patch and not
-                (parent is self.fig and isinstance(c, Axes))]
+        kids = [
+            c
+            for c in parent.get_children()
+            if c is not parent.patch and not (parent is self.fig and isinstance(c, Axes))
+        ]
         kids.sort(key=lambda c: c.get_zorder())
         # Titles, like the axis objects, lie outside the data area (and are
         # placed by Axes.draw): they stay in the background, in the key.
@@ -286,7 +292,6 @@ def _polyline(segments):
     return np.concatenate(parts[:-1]) if parts else np.empty((0, 2))
 
 
-
 def _real(name, lo, hi, *, lo_open=False):
     return lambda v: as_scalar_in_range(v, name, lo, hi, lo_open=lo_open)
 
@@ -296,6 +301,7 @@ def _integer(name, lo, hi):
         if isinstance(v, float) and float(v).is_integer():
             v = int(v)  # a slider or numpy may hand over 12.0
         return as_int_in_range(v, name, lo, hi)
+
     return check
 
 
@@ -304,6 +310,7 @@ def _choice(name, options):
         if v not in options:
             raise ValueError(f"{name} must be one of {', '.join(map(repr, options))}, got {v!r}")
         return v
+
     return check
 
 
@@ -313,8 +320,8 @@ def _vector(name, n, bound=None):
         if bound is not None and np.any(np.abs(arr) > bound):
             raise ValueError(f"{name} entries must be in [-{bound:g}, {bound:g}], got {arr.tolist()}")
         return arr.astype(float).copy()
-    return check
 
+    return check
 
 
 class Explorer:
@@ -366,10 +373,10 @@ class Explorer:
         self.artists = {}
         self._controls = {}
         self._widget = None
-        self._view = None       # the ipywidgets.Image of the inline backend
-        self._live = None       # the _LiveFrame, made on the first live picture
+        self._view = None  # the ipywidgets.Image of the inline backend
+        self._live = None  # the _LiveFrame, made on the first live picture
         self._syncing = False
-        self._pending = {}      # control -> latest value, not drawn yet
+        self._pending = {}  # control -> latest value, not drawn yet
         self._busy = False
         self.updates_drawn = 0  # live pictures made (each coalesced batch of control moves makes one)
         self.fig = _new_figure(self.figsize)
@@ -377,10 +384,9 @@ class Explorer:
         # Figure texts among the artists (the numeric readouts): the live view
         # shows them as HTML beside the picture, matplotlib draws them only in
         # the static figure (package docstring, "Live pictures").
-        self._readouts = {name: a for name, a in self.artists.items()
-                          if isinstance(a, Text) and a in self.fig.texts}
+        self._readouts = {name: a for name, a in self.artists.items() if isinstance(a, Text) and a in self.fig.texts}
         self._readout_view = None  # the ipywidgets.HTML of the readouts
-        self.crop = None           # (rows, columns) slices of the live picture, set when it is drawn
+        self.crop = None  # (rows, columns) slices of the live picture, set when it is drawn
         self._compute()
         self._render()
 
@@ -419,8 +425,13 @@ class Explorer:
         fig = self.fig
         key = [fig.dpi, tuple(fig.bbox.size)]
         for ax in fig.axes:
-            key += [tuple(ax.viewLim.bounds), tuple(ax.get_position().bounds), ax.get_xscale(),
-                    ax.get_yscale(), tuple(ax.get_title(loc) for loc in ("left", "center", "right"))]
+            key += [
+                tuple(ax.viewLim.bounds),
+                tuple(ax.get_position().bounds),
+                ax.get_xscale(),
+                ax.get_yscale(),
+                tuple(ax.get_title(loc) for loc in ("left", "center", "right")),
+            ]
             if hasattr(ax, "get_proj"):
                 key += [tuple(ax.get_w_lims()), ax.elev, ax.azim, getattr(ax, "roll", 0)]
         return key
@@ -429,8 +440,9 @@ class Explorer:
     def _check_names(self, params):
         unknown = sorted(set(params) - set(self._defaults))
         if unknown:
-            raise ValueError(f"{type(self).__name__} has no parameter {unknown[0]!r}; "
-                             f"expected one of {', '.join(self._defaults)}")
+            raise ValueError(
+                f"{type(self).__name__} has no parameter {unknown[0]!r}; expected one of {', '.join(self._defaults)}"
+            )
 
     def update(self, **changes):
         """Change settings, recompute and move the artists in place.
@@ -481,8 +493,7 @@ class Explorer:
 
             self._controls = self._make_controls()
             for name, control in self._controls.items():
-                control.observe(lambda change, name=name: self._on_control(name, change["new"]),
-                                names="value")
+                control.observe(lambda change, name=name: self._on_control(name, change["new"]), names="value")
             if _canvas_is_widget(self.fig):
                 view = self.fig.canvas
                 # The view's own requests for a picture (when it opens, after a
@@ -493,7 +504,7 @@ class Explorer:
                 self._view = view = w.Image(format="png")
             boxes = list(self._controls.values())
             per_column = 4 if len(boxes) > 6 else 3
-            columns = [w.VBox(boxes[i:i + per_column]) for i in range(0, len(boxes), per_column)]
+            columns = [w.VBox(boxes[i : i + per_column]) for i in range(0, len(boxes), per_column)]
             children = [w.HBox(columns), view]
             if self._readouts:
                 self._readout_view = w.HTML()
@@ -638,8 +649,10 @@ class Explorer:
         for a in sorted(self._readouts.values(), key=lambda t: (-t.get_position()[1], t.get_position()[0])):
             if a.get_text():
                 colour = to_hex(a.get_color())
-                blocks.append(f'<pre style="margin:0 0 4px 0;line-height:1.25;font-size:12px;color:{colour}">'
-                              f"{html.escape(a.get_text())}</pre>")
+                blocks.append(
+                    f'<pre style="margin:0 0 4px 0;line-height:1.25;font-size:12px;color:{colour}">'
+                    f"{html.escape(a.get_text())}</pre>"
+                )
         return "".join(blocks)
 
     def draw(self):
@@ -695,13 +708,29 @@ def _short(v):
 
 def _slider(description, value, lo, hi, step, fmt=".2f"):
     import ipywidgets as w
-    return w.FloatSlider(value=value, min=lo, max=hi, step=step, description=description,
-                         readout_format=fmt, continuous_update=True,
-                         style={"description_width": "initial"})
+
+    return w.FloatSlider(
+        value=value,
+        min=lo,
+        max=hi,
+        step=step,
+        description=description,
+        readout_format=fmt,
+        continuous_update=True,
+        style={"description_width": "initial"},
+    )
 
 
 def _log_slider(description, value, lo, hi, fmt=".3g"):
     import ipywidgets as w
-    return w.FloatLogSlider(value=value, base=10, min=np.log10(lo), max=np.log10(hi), step=0.01,
-                            description=description, readout_format=fmt,
-                            style={"description_width": "initial"})
+
+    return w.FloatLogSlider(
+        value=value,
+        base=10,
+        min=np.log10(lo),
+        max=np.log10(hi),
+        step=0.01,
+        description=description,
+        readout_format=fmt,
+        style={"description_width": "initial"},
+    )

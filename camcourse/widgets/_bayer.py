@@ -67,8 +67,7 @@ class BayerExplorer(Explorer):
             ax = fig.add_axes([0.01 + 0.33 * i, 0.05, 0.31, 0.72])
             ax.set_axis_off()
             ax.set_title(title, fontsize=8)
-            a[name] = ax.imshow(blank, interpolation="nearest",
-                                   interpolation_stage="data")
+            a[name] = ax.imshow(blank, interpolation="nearest", interpolation_stage="data")
             # The limits stay those of the whole image: a zoomed crop is drawn
             # magnified over the same frame, so a zoom redraws only the images.
             ax.set_autoscale_on(False)
@@ -102,22 +101,25 @@ class BayerExplorer(Explorer):
         a["error"].set_data(np.clip(4 * v["error"][crop], 0, 1))
         h, w = v["mosaic"][crop].shape
         H, W = v["mosaic"].shape
-        half = 0.5 * min(W / w, H / h) * np.array([w, h])   # square pixels, centred in the frame
+        half = 0.5 * min(W / w, H / h) * np.array([w, h])  # square pixels, centred in the frame
         centre = (np.array([W, H]) - 1) / 2
         for name in ("mosaic", "reconstruction", "error"):
             a[name].set_extent((centre[0] - half[0], centre[0] + half[0], centre[1] + half[1], centre[1] - half[1]))
-        a["label"].set_text(f"pattern {p['pattern']}  {p['method']}  zoom x{p['zoom']}   PSNR against the "
-                            f"3-sensor image: {v['psnr']:.1f} dB\n(grey detail {v['psnr_detail']:.1f} dB, "
-                            f"saturated colour edges {v['psnr_colour']:.1f} dB)")
+        a["label"].set_text(
+            f"pattern {p['pattern']}  {p['method']}  zoom x{p['zoom']}   PSNR against the "
+            f"3-sensor image: {v['psnr']:.1f} dB\n(grey detail {v['psnr_detail']:.1f} dB, "
+            f"saturated colour edges {v['psnr_colour']:.1f} dB)"
+        )
 
     def _make_controls(self):
         import ipywidgets as w
+
         p = self.params
         style = {"description_width": "initial"}
         return {
-            "pattern": w.Dropdown(options=list(color.PATTERNS), value=p["pattern"], description="pattern",
-                                  style=style),
-            "method": w.ToggleButtons(options=["bilinear", "malvar"], value=p["method"], description="method",
-                                      style=style),
+            "pattern": w.Dropdown(options=list(color.PATTERNS), value=p["pattern"], description="pattern", style=style),
+            "method": w.ToggleButtons(
+                options=["bilinear", "malvar"], value=p["method"], description="method", style=style
+            ),
             "zoom": w.IntSlider(value=p["zoom"], min=1, max=8, description="zoom", style=style),
         }

@@ -122,12 +122,21 @@ class CalibrationExplorer(Explorer):
         p = self.params
         W_all, truth = self._truth(p["target"])
         rng = np.random.default_rng(p["seed"])
-        order = rng.permutation(W_all.shape[0])[:p["n_points"]]
+        order = rng.permutation(W_all.shape[0])[: p["n_points"]]
         z = rng.standard_normal((W_all.shape[0], 2))[order]
         W = W_all[order]
         xi = truth.project(W) + p["noise"] * z
-        v = {"truth": truth, "W": W, "xi": xi, "linear": None, "result": None, "error": None,
-             "rms_linear": np.nan, "rms": np.nan, "std": np.full(12, np.nan)}
+        v = {
+            "truth": truth,
+            "W": W,
+            "xi": xi,
+            "linear": None,
+            "result": None,
+            "error": None,
+            "rms_linear": np.nan,
+            "rms": np.nan,
+            "std": np.full(12, np.nan),
+        }
         try:
             v["linear"] = calibration.linear_calibration(W, xi)
             v["rms_linear"] = calibration.reprojection_error(v["linear"], W, xi) ** 0.5
@@ -152,11 +161,14 @@ class CalibrationExplorer(Explorer):
         a["res_refined"].set_offsets(res_ref)
         # Residual axes: big enough for the linear fit's distortion misfit, and
         # for the noise circle of radius 2 sigma.
-        need = max(2.5 * p["noise"], np.abs(res_lin).max() if res_lin.size else 0,
-                   np.abs(res_ref).max() if res_ref.size else 0)
+        need = max(
+            2.5 * p["noise"], np.abs(res_lin).max() if res_lin.size else 0, np.abs(res_ref).max() if res_ref.size else 0
+        )
         # Limits in steps, so that most updates keep the ticks (cheaper redraws).
-        span = next((x for x in (0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000)
-                     if x >= 1.05 * need), float(f"{1.05 * need:.1e}"))
+        span = next(
+            (x for x in (0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000) if x >= 1.05 * need),
+            float(f"{1.05 * need:.1e}"),
+        )
         self.ax_residuals.set_xlim(-span, span)
         self.ax_residuals.set_ylim(span, -span)
         # The extent goes into the title instead of tick labels: one short text
@@ -172,8 +184,10 @@ class CalibrationExplorer(Explorer):
         ref_vec = res.camera.to_vector() if res is not None else np.full(12, np.nan)
         for j, name in zip(range(6, 12), names):
             fmt = ".3f" if j >= 10 else ".1f"
-            rows.append(f"{name:4s} {_cell(truth[j], fmt, 6)} {_cell(lin_vec[j], fmt, 7)} "
-                        f"{_cell(ref_vec[j], fmt, 7)} {_std_cell(v['std'][j])}")
+            rows.append(
+                f"{name:4s} {_cell(truth[j], fmt, 6)} {_cell(lin_vec[j], fmt, 7)} "
+                f"{_cell(ref_vec[j], fmt, 7)} {_std_cell(v['std'][j])}"
+            )
         rows.append(f"rms {'':7s} {_cell(v['rms_linear'], '.2f', 7)} {_cell(v['rms'], '.2f', 7)} px")
         a["table"].set_text("\n".join(rows))
         a["error"].set_text(textwrap.fill(v["error"], 40) if v["error"] else "")
@@ -181,11 +195,22 @@ class CalibrationExplorer(Explorer):
 
     def _make_controls(self):
         import ipywidgets as w
+
         p = self.params
         return {
             "noise": _slider("noise (px)", p["noise"], 0.0, 3.0, 0.05),
-            "n_points": w.IntSlider(value=p["n_points"], min=8, max=self.N_MAX, step=1,
-                                    description="points", style={"description_width": "initial"}),
-            "target": w.ToggleButtons(options=["3-D", "planar"], value=p["target"], description="target",
-                                      style={"description_width": "initial", "button_width": "60px"}),
+            "n_points": w.IntSlider(
+                value=p["n_points"],
+                min=8,
+                max=self.N_MAX,
+                step=1,
+                description="points",
+                style={"description_width": "initial"},
+            ),
+            "target": w.ToggleButtons(
+                options=["3-D", "planar"],
+                value=p["target"],
+                description="target",
+                style={"description_width": "initial", "button_width": "60px"},
+            ),
         }

@@ -1,5 +1,4 @@
-"""The camera explorer (§2, eq. (1)-(3), Figure 4): world and camera frames, and the image of a target.
-"""
+"""The camera explorer (§2, eq. (1)-(3), Figure 4): world and camera frames, and the image of a target."""
 
 from __future__ import annotations
 
@@ -16,7 +15,7 @@ def _frustum(cam, image_size, depth):
     corners = np.array([[-0.5, -0.5], [W - 0.5, -0.5], [W - 0.5, H - 0.5], [-0.5, H - 0.5]])
     x = (corners - cam.pi) / cam.s
     X = np.c_[x, np.ones(4)] * depth
-    Wc = X @ cam.R + cam.t            # X = R (W - t)  ->  W = R^T X + t
+    Wc = X @ cam.R + cam.t  # X = R (W - t)  ->  W = R^T X + t
     rays = [np.stack([cam.t, w]) for w in Wc]
     return _polyline(rays + [np.vstack([Wc, Wc[:1]])])
 
@@ -57,10 +56,14 @@ class CameraExplorer(Explorer):
 
     IMAGE_SIZE = (640, 480)
     _TARGET = targets.two_plane_target((6, 4), square=1.0)
-    _POSE = imaging.look_at([10.0, -3.0, -10.0], [3.5, 1.5, -3.5], up=(0.0, -1.0, 0.0), pi=(320, 240),
-                            s=(600, 600))
-    _defaults = {"rotvec": tuple(_POSE.rotvec), "t": (10.0, -3.0, -10.0), "s1": 600.0, "s2": 600.0,
-                 "pi": (320.0, 240.0)}
+    _POSE = imaging.look_at([10.0, -3.0, -10.0], [3.5, 1.5, -3.5], up=(0.0, -1.0, 0.0), pi=(320, 240), s=(600, 600))
+    _defaults = {
+        "rotvec": tuple(_POSE.rotvec),
+        "t": (10.0, -3.0, -10.0),
+        "s1": 600.0,
+        "s2": 600.0,
+        "pi": (320.0, 240.0),
+    }
     _checks = {
         "rotvec": _vector("rotvec", 3, 2 * np.pi),
         "t": _vector("t", 3, 100.0),
@@ -78,7 +81,7 @@ class CameraExplorer(Explorer):
         n_face = W.shape[0] // 2
         ax3 = fig.add_axes([0.0, 0.02, 0.5, 0.92], projection="3d")
         ax3.set_xlim(-1, 11)
-        ax3.set_ylim(6, -6)          # world y points down, as the image rows do
+        ax3.set_ylim(6, -6)  # world y points down, as the image rows do
         ax3.set_zlim(-11, 1)
         ax3.set_box_aspect((1, 1, 1))
         # No panes, grid or ticks: they would cost most of each redraw; the
@@ -106,8 +109,7 @@ class CameraExplorer(Explorer):
         ax.set_ylim(1.1 * Hd, -0.1 * Hd)
         ax.set_aspect("equal")
         ax.tick_params(labelsize=6)
-        ax.plot([-0.5, Wd - 0.5, Wd - 0.5, -0.5, -0.5], [-0.5, -0.5, Hd - 0.5, Hd - 0.5, -0.5],
-                color="0.3", lw=0.8)
+        ax.plot([-0.5, Wd - 0.5, Wd - 0.5, -0.5, -0.5], [-0.5, -0.5, Hd - 0.5, Hd - 0.5, -0.5], color="0.3", lw=0.8)
         (a["face0"],) = ax.plot([], [], "o", ms=2.5, color="tab:purple")
         (a["face1"],) = ax.plot([], [], "o", ms=2.5, color="tab:orange")
         (a["principal"],) = ax.plot([], [], "+", color="k", ms=8)
@@ -124,8 +126,13 @@ class CameraExplorer(Explorer):
             xi[front] = cam.project(W[front])
         Wd, Hd = self.IMAGE_SIZE
         inside = front & (xi[:, 0] >= -0.5) & (xi[:, 0] <= Wd - 0.5) & (xi[:, 1] >= -0.5) & (xi[:, 1] <= Hd - 0.5)
-        self.values = {"camera": cam, "R": cam.R, "xi": xi, "n_behind": int((~front).sum()),
-                       "n_in_image": int(inside.sum())}
+        self.values = {
+            "camera": cam,
+            "R": cam.R,
+            "xi": xi,
+            "n_behind": int((~front).sum()),
+            "n_in_image": int(inside.sum()),
+        }
 
     def _render(self):
         v, a = self.values, self.artists
@@ -144,7 +151,8 @@ class CameraExplorer(Explorer):
         a["label"].set_text(
             f"rotvec ({r[0]:+.2f}, {r[1]:+.2f}, {r[2]:+.2f})  |r| = {np.linalg.norm(r):.2f} rad\n"
             f"t = ({cam.t[0]:.1f}, {cam.t[1]:.1f}, {cam.t[2]:.1f})  s = ({cam.s[0]:.0f}, {cam.s[1]:.0f})\n"
-            f"{v['n_in_image']} of {len(v['xi'])} points in the image{behind}")
+            f"{v['n_in_image']} of {len(v['xi'])} points in the image{behind}"
+        )
 
     def _make_controls(self):
         p = self.params

@@ -64,21 +64,23 @@ class DistortionExplorer(Explorer):
         "half_field": _vector("half_field", 2),
         "resolution": _vector("resolution", 2),
     }
-    _GRID = (13, 9)          # lines across and down the sensor
-    _SQUARES = (12, 8)       # checkerboard cells across the sensor
-    _IMAGE = (96, 144)       # rendered checkerboard pixels (rows, columns): 12 per cell
+    _GRID = (13, 9)  # lines across and down the sensor
+    _SQUARES = (12, 8)  # checkerboard cells across the sensor
+    _IMAGE = (96, 144)  # rendered checkerboard pixels (rows, columns): 12 per cell
 
     def _validate(self, params):
         if np.any(params["half_field"] <= 0) or np.any(params["resolution"] < 2):
-            raise ValueError("half_field must be positive and resolution at least (2, 2), got "
-                             f"{params['half_field'].tolist()} and {params['resolution'].tolist()}")
+            raise ValueError(
+                "half_field must be positive and resolution at least (2, 2), got "
+                f"{params['half_field'].tolist()} and {params['resolution'].tolist()}"
+            )
         return params
 
     def _geometry(self):
         p = self.params
-        half = p["half_field"] / p["crop"]           # canonical half extent of the sensor
+        half = p["half_field"] / p["crop"]  # canonical half extent of the sensor
         res = p["resolution"]
-        s = res[0] / (2 * half[0])                   # square pixels
+        s = res[0] / (2 * half[0])  # square pixels
         pi = (res - 1) / 2
         return half, s, pi
 
@@ -90,7 +92,7 @@ class DistortionExplorer(Explorer):
         self.ax_board = fig.add_axes([0.53, 0.1, 0.44, 0.72])
         for ax, title in ((self.ax_grid, "grid"), (self.ax_board, "checkerboard")):
             ax.set_xlim(-0.5 - 0.12 * W, W - 0.5 + 0.12 * W)
-            ax.set_ylim(H - 0.5 + 0.12 * H, -0.5 - 0.12 * H)   # rows grow downwards
+            ax.set_ylim(H - 0.5 + 0.12 * H, -0.5 - 0.12 * H)  # rows grow downwards
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
@@ -100,10 +102,15 @@ class DistortionExplorer(Explorer):
         self.ax_board.plot(*border.T, color="0.3", lw=0.8)
         (a["reference"],) = self.ax_grid.plot([], [], color="0.7", lw=0.6, ls="--")
         (a["grid"],) = self.ax_grid.plot([], [], color="tab:blue", lw=1.0)
-        a["board"] = self.ax_board.imshow(np.zeros(self._IMAGE), cmap="gray", vmin=0, vmax=1,
-                                          extent=(-0.5, W - 0.5, H - 0.5, -0.5),
-                                          interpolation="nearest",
-                                   interpolation_stage="data")
+        a["board"] = self.ax_board.imshow(
+            np.zeros(self._IMAGE),
+            cmap="gray",
+            vmin=0,
+            vmax=1,
+            extent=(-0.5, W - 0.5, H - 0.5, -0.5),
+            interpolation="nearest",
+            interpolation_stage="data",
+        )
         a["label"] = fig.text(0.02, 0.97, "", va="top", fontsize=9, family="monospace")
         # Sample points of the grid lines, in units of the sensor's half extent.
         nx, ny = self._GRID
@@ -112,8 +119,9 @@ class DistortionExplorer(Explorer):
         lines += [np.c_[t, np.full_like(t, v)] for v in np.linspace(-1, 1, ny)]
         self._unit_grid = _polyline(lines)
         rows, cols = self._IMAGE
-        self._unit_pixels = np.stack(np.meshgrid((np.arange(cols) + 0.5) / cols * 2 - 1,
-                                                 (np.arange(rows) + 0.5) / rows * 2 - 1), axis=-1)
+        self._unit_pixels = np.stack(
+            np.meshgrid((np.arange(cols) + 0.5) / cols * 2 - 1, (np.arange(rows) + 0.5) / rows * 2 - 1), axis=-1
+        )
 
     def _compute(self):
         p = self.params
@@ -128,9 +136,15 @@ class DistortionExplorer(Explorer):
         r = np.linspace(0, r_corner, 512)
         shift = r * (distortion.radial_factor(r, k) - 1)
         tol = 1e-12 * r_corner
-        kind = ("mixed" if (shift > tol).any() and (shift < -tol).any() else
-                "pincushion" if (shift > tol).any() else
-                "barrel" if (shift < -tol).any() else "none")
+        kind = (
+            "mixed"
+            if (shift > tol).any() and (shift < -tol).any()
+            else "pincushion"
+            if (shift > tol).any()
+            else "barrel"
+            if (shift < -tol).any()
+            else "none"
+        )
         # The photographed board: pull each pixel back through d^-1. Beyond the
         # fold-over radius of d no scene point lands, so those pixels stay blank.
         y_pix = self._unit_pixels * half
@@ -166,7 +180,8 @@ class DistortionExplorer(Explorer):
         a["label"].set_text(
             f"k1 = {p['k1']:+.3f}  k2 = {p['k2']:+.3f}  crop {p['crop']:.2f}x   -> {v['kind']}\n"
             f"max displacement {v['max_displacement']:.1f} px of {p['resolution'][0]:.0f}   "
-            f"corner radius {v['corner_radius']:.3f}   horizontal field of view {fov:.1f} deg")
+            f"corner radius {v['corner_radius']:.3f}   horizontal field of view {fov:.1f} deg"
+        )
 
     def _make_controls(self):
         return {

@@ -1,5 +1,4 @@
-"""The rotation explorer (App. B, Figures 12 and 13): Rodrigues' construction and the half-open rotation ball.
-"""
+"""The rotation explorer (App. B, Figures 12 and 13): Rodrigues' construction and the half-open rotation ball."""
 
 from __future__ import annotations
 
@@ -11,11 +10,42 @@ from ._base import Explorer, _polyline, _real, _slider, _vector
 
 def _house():
     """Edges of a small asymmetric house (a box with a roof and a door), so orientation shows."""
-    b = np.array([[0, 0, 0], [1, 0, 0], [1, 0.7, 0], [0, 0.7, 0],
-                  [0, 0, 0.6], [1, 0, 0.6], [1, 0.7, 0.6], [0, 0.7, 0.6],
-                  [0, 0.35, 0.95], [1, 0.35, 0.95]]) * 0.5
-    edges = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6),
-             (3, 7), (4, 8), (7, 8), (5, 9), (6, 9), (8, 9)]
+    b = (
+        np.array(
+            [
+                [0, 0, 0],
+                [1, 0, 0],
+                [1, 0.7, 0],
+                [0, 0.7, 0],
+                [0, 0, 0.6],
+                [1, 0, 0.6],
+                [1, 0.7, 0.6],
+                [0, 0.7, 0.6],
+                [0, 0.35, 0.95],
+                [1, 0.35, 0.95],
+            ]
+        )
+        * 0.5
+    )
+    edges = [
+        (0, 1),
+        (1, 2),
+        (2, 3),
+        (3, 0),
+        (4, 5),
+        (5, 6),
+        (6, 7),
+        (7, 4),
+        (0, 4),
+        (1, 5),
+        (2, 6),
+        (3, 7),
+        (4, 8),
+        (7, 8),
+        (5, 9),
+        (6, 9),
+        (8, 9),
+    ]
     door = np.array([[0.4, 0, 0], [0.4, 0, 0.35], [0.6, 0, 0.35], [0.6, 0, 0]]) * 0.5
     return _polyline([b[list(e)] for e in edges] + [door]) + np.array([-0.25, 0.3, 0.1])
 
@@ -110,9 +140,15 @@ class RotationExplorer(Explorer):
         self._house = _house()
         ax.plot(*self._house.T, color="0.75", lw=0.8)
         (a["house"],) = ax.plot([], [], [], color="tab:brown", lw=1.2)
-        styles = {"p": ("k", "-"), "a": ("tab:blue", "-"), "b": ("tab:orange", "-"),
-                  "c": ("tab:green", "-"), "u": ("tab:purple", "-"), "p_rotated": ("tab:red", "-"),
-                  "arc": ("tab:red", ":")}
+        styles = {
+            "p": ("k", "-"),
+            "a": ("tab:blue", "-"),
+            "b": ("tab:orange", "-"),
+            "c": ("tab:green", "-"),
+            "u": ("tab:purple", "-"),
+            "p_rotated": ("tab:red", "-"),
+            "arc": ("tab:red", ":"),
+        }
         for name, (colour, ls) in styles.items():
             (a[name],) = ax.plot([], [], [], color=colour, ls=ls, lw=1.6)
             if name != "arc":
@@ -120,8 +156,9 @@ class RotationExplorer(Explorer):
                 # than a text, which FreeType would lay out and render on every
                 # update: a third of this explorer's live redraw.
                 label = name.replace("_rotated", "'")
-                (a[name + "_label"],) = ax.plot([], [], [], ls="none", marker=f"$\\mathrm{{{label}}}$",
-                                                ms=5 + 2 * len(label), mew=0, color=colour)
+                (a[name + "_label"],) = ax.plot(
+                    [], [], [], ls="none", marker=f"$\\mathrm{{{label}}}$", ms=5 + 2 * len(label), mew=0, color=colour
+                )
         self.ax_vectors = ax
         ball = fig.add_axes([0.5, 0.0, 0.5, 0.8], projection="3d")
         for set_lim in (ball.set_xlim, ball.set_ylim, ball.set_zlim):
@@ -157,7 +194,13 @@ class RotationExplorer(Explorer):
         canonical = rotation.canonical_rotvec(r)
         ts = np.linspace(0, theta, 60)
         self.values = {
-            "u": u, "rotvec": r, "canonical": canonical, "R": R, "a": a, "b": b, "c": c,
+            "u": u,
+            "rotvec": r,
+            "canonical": canonical,
+            "R": R,
+            "a": a,
+            "b": b,
+            "c": c,
             "p_rotated": a + b * np.cos(theta) + c * np.sin(theta),
             "arc": a + np.outer(np.cos(ts), b) + np.outer(np.sin(ts), c),
             "flipped": bool(not np.allclose(canonical, r, rtol=0, atol=1e-12)),
@@ -167,8 +210,14 @@ class RotationExplorer(Explorer):
     def _render(self):
         v, a, P = self.values, self.artists, self.params["p"]
         u, av, bv, cv = v["u"], v["a"], v["b"], v["c"]
-        segs = {"p": (np.zeros(3), P), "a": (np.zeros(3), av), "b": (av, av + bv), "c": (av, av + cv),
-                "u": (np.zeros(3), u), "p_rotated": (np.zeros(3), v["p_rotated"])}
+        segs = {
+            "p": (np.zeros(3), P),
+            "a": (np.zeros(3), av),
+            "b": (av, av + bv),
+            "c": (av, av + cv),
+            "u": (np.zeros(3), u),
+            "p_rotated": (np.zeros(3), v["p_rotated"]),
+        }
         for name, (start, end) in segs.items():
             a[name].set_data_3d(*np.stack([start, end]).T)
             a[name + "_label"].set_data_3d(*(end[:, None] * 1.08 + 0.06))
@@ -183,15 +232,19 @@ class RotationExplorer(Explorer):
         a["canonical_tip"].set_data_3d([rc[0]], [rc[1]], [rc[2]])
         theta = self.params["angle"]
         if theta == np.pi:
-            where = ("on the sphere: r and -r are one rotation; kept " +
-                     ("-r" if v["flipped"] else "r") + " (first non-zero coordinate > 0)")
+            where = (
+                "on the sphere: r and -r are one rotation; kept "
+                + ("-r" if v["flipped"] else "r")
+                + " (first non-zero coordinate > 0)"
+            )
         elif theta > np.pi:
             where = "theta > pi: same rotation as (2 pi - theta)(-u), inside the ball"
         else:
             where = "inside the open ball"
         a["label"].set_text(
             f"u = ({u[0]:+.2f}, {u[1]:+.2f}, {u[2]:+.2f})  theta = {theta:.3f} rad   "
-            f"r = ({rc[0]:+.2f}, {rc[1]:+.2f}, {rc[2]:+.2f})\n{where}")
+            f"r = ({rc[0]:+.2f}, {rc[1]:+.2f}, {rc[2]:+.2f})\n{where}"
+        )
 
     def _make_controls(self):
         p = self.params

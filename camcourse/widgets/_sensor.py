@@ -1,5 +1,4 @@
-"""The sensor explorer (App. A, Figures 9 and 10): exposure time, gain (ISO), aperture, noise and clipping.
-"""
+"""The sensor explorer (App. A, Figures 9 and 10): exposure time, gain (ISO), aperture, noise and clipping."""
 
 from __future__ import annotations
 
@@ -68,12 +67,16 @@ class SensorExplorer(Explorer):
         fig, a = self.fig, self.artists
         ax = fig.add_axes([0.02, 0.08, 0.5, 0.72])
         ax.set_axis_off()
-        a["frame"] = ax.imshow(np.zeros_like(self.chart), cmap="gray", vmin=0, vmax=1,
-                               interpolation="nearest",
-                                   interpolation_stage="data")
+        a["frame"] = ax.imshow(
+            np.zeros_like(self.chart), cmap="gray", vmin=0, vmax=1, interpolation="nearest", interpolation_stage="data"
+        )
         r, c = self.patch
-        ax.plot([c.start, c.stop, c.stop, c.start, c.start], [r.start, r.start, r.stop, r.stop, r.start],
-                color="tab:red", lw=0.8)
+        ax.plot(
+            [c.start, c.stop, c.stop, c.start, c.start],
+            [r.start, r.start, r.stop, r.stop, r.start],
+            color="tab:red",
+            lw=0.8,
+        )
         self.ax_frame = ax
         axh = fig.add_axes([0.6, 0.16, 0.37, 0.62])
         max_dn = self.sensor_base.max_dn
@@ -102,8 +105,10 @@ class SensorExplorer(Explorer):
         patch = frame[self.patch].astype(np.float64) - s.black_level
         patch_flux = p["brightness"] * self.patch_level / optics.exposure_ratio(1.0, p["f_number"])
         std = patch.std(ddof=1)
-        hist = np.bincount(np.minimum((frame.ravel() * (self._BINS / (s.max_dn + 1))).astype(int),
-                                      self._BINS - 1), minlength=self._BINS)
+        hist = np.bincount(
+            np.minimum((frame.ravel() * (self._BINS / (s.max_dn + 1))).astype(int), self._BINS - 1),
+            minlength=self._BINS,
+        )
         self.values = {
             "sensor": s,
             "frame": frame,
@@ -125,10 +130,12 @@ class SensorExplorer(Explorer):
             f"t = {p['exposure_time']:.3g} s  ISO {p['iso']:.0f}  f/{p['f_number']:.3g}  "
             f"brightness {p['brightness']:.3g}\n"
             f"grey patch: {v['mean_dn']:.0f} DN above black   SNR {v['snr']:.1f} "
-            f"(predicted {v['snr_predicted']:.1f})   clipped {100 * v['clipped_fraction']:.1f}%")
+            f"(predicted {v['snr_predicted']:.1f})   clipped {100 * v['clipped_fraction']:.1f}%"
+        )
 
     def _make_controls(self):
         import ipywidgets as w
+
         p = self.params
         style = {"description_width": "initial"}
         iso = min(self.ISOS, key=lambda x: abs(np.log(x / p["iso"])))
@@ -136,8 +143,7 @@ class SensorExplorer(Explorer):
         return {
             "exposure_time": _log_slider("exposure (s)", p["exposure_time"], 1e-3, 1.0),
             "iso": w.SelectionSlider(options=self.ISOS, value=iso, description="ISO", style=style),
-            "f_number": w.SelectionSlider(options=self.F_STOPS, value=stop, description="f-number",
-                                          style=style),
+            "f_number": w.SelectionSlider(options=self.F_STOPS, value=stop, description="f-number", style=style),
             "brightness": _log_slider("brightness", p["brightness"], 1e4, 1e8),
         }
 

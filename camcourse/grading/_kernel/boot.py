@@ -26,7 +26,7 @@ def _probe():
 
 def main(argv):
     split = argv.index("--")
-    opts, rest = argv[:split], argv[split + 1:]
+    opts, rest = argv[:split], argv[split + 1 :]
     extra = [value for flag, value in zip(opts[0::2], opts[1::2]) if flag == "--path"]
     # The stub comes first so that ``camcourse`` resolves to it; the standard
     # library keeps its place; third-party folders come last.

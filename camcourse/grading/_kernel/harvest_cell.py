@@ -6,6 +6,7 @@ below this docstring as a cell, with the spec line naming the question's spec
 file (:func:`camcourse.grading.sandbox.harvest_cell`). It runs in the
 student's namespace, so it removes the two names it makes.
 """
+
 __camcourse_spec = "SPEC"
 import camcourse._harvest as __camcourse_h  # noqa: E402
 

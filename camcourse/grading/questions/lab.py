@@ -27,12 +27,18 @@ def zhang_reference(Hs):
     Hs = Hs / np.linalg.norm(Hs, axis=(1, 2), keepdims=True)
     h1, h2 = Hs[:, :, 0], Hs[:, :, 1]
 
-    def v(p, q):   # coefficients of p^T B q in b = (B11, B22, B13, B23, B33), B12 = 0
-        return np.column_stack([p[:, 0] * q[:, 0], p[:, 1] * q[:, 1],
-                                p[:, 0] * q[:, 2] + p[:, 2] * q[:, 0],
-                                p[:, 1] * q[:, 2] + p[:, 2] * q[:, 1], p[:, 2] * q[:, 2]])
+    def v(p, q):  # coefficients of p^T B q in b = (B11, B22, B13, B23, B33), B12 = 0
+        return np.column_stack(
+            [
+                p[:, 0] * q[:, 0],
+                p[:, 1] * q[:, 1],
+                p[:, 0] * q[:, 2] + p[:, 2] * q[:, 0],
+                p[:, 1] * q[:, 2] + p[:, 2] * q[:, 1],
+                p[:, 2] * q[:, 2],
+            ]
+        )
 
-    V = np.vstack([v(h1, h2), v(h1, h1) - v(h2, h2), np.zeros((1, 5))])   # the zero row: two views give 4 rows
+    V = np.vstack([v(h1, h2), v(h1, h1) - v(h2, h2), np.zeros((1, 5))])  # the zero row: two views give 4 rows
     b = np.linalg.svd(V, full_matrices=False)[2][-1]
     b = b if b[0] > 0 else -b
     B11, B22, B13, B23, B33 = b
@@ -50,7 +56,7 @@ def _zhang_cases(rng, hidden):
         for _ in range(v):
             H, K_v = plane_homography(rng, tilt=1.0)
             K = K_v if K is None else K
-            H = K @ np.linalg.solve(K_v, H)                  # the same camera in every view
+            H = K @ np.linalg.solve(K_v, H)  # the same camera in every view
             Hs.append(H * float(rng.choice([-1, 1]) * np.exp(rng.uniform(-4, 4))))
         cases.append(Case((np.array(Hs),), f"{v} views, homographies of arbitrary scale and sign"))
     return cases
@@ -67,21 +73,52 @@ def _compare_zhang(expected, got, case):
     return msg
 
 
-SHEET.add(Question(
-    id="zhang_intrinsics", exercise=EXERCISE, points=3,
-    signature="zhang_intrinsics(Hs) -> (pi, s), Hs (V, 3, 3) homographies of V >= 2 views, pi (2,), s (2,)",
-    reference=zhang_reference, generate=_zhang_cases, compare=_compare_zhang, lecture="09",
-    n_outputs=2, output_names=("pi", "s"),
-    hint="use the COLUMNS h1, h2 of each H: h1^T B h2 = 0 and h1^T B h1 = h2^T B h2",
-))
+SHEET.add(
+    Question(
+        id="zhang_intrinsics",
+        exercise=EXERCISE,
+        points=3,
+        signature="zhang_intrinsics(Hs) -> (pi, s), Hs (V, 3, 3) homographies of V >= 2 views, pi (2,), s (2,)",
+        reference=zhang_reference,
+        generate=_zhang_cases,
+        compare=_compare_zhang,
+        lecture="09",
+        n_outputs=2,
+        output_names=("pi", "s"),
+        hint="use the COLUMNS h1, h2 of each H: h1^T B h2 = 0 and h1^T B h1 = h2^T B h2",
+    )
+)
 
-SHEET.add(choice_question("mc_planar_one_view", EXERCISE, 1, answer=1, n_choices=4, lecture="09",
-                         hint="look at the columns of Q that multiply w3 when every point has w3 = 0"))
-SHEET.add(choice_question("mc_zhang_views", EXERCISE, 1, answer=2, n_choices=4, lecture="09",
-                         hint="count unknowns of a skew-free K and equations per view"))
-SHEET.add_written(WrittenQuestion(
-    "w_lab", EXERCISE, 3, lecture="09",
-    prompt="Calibrate the lab's detected corners with calibrate_views and report s, pi with error bars",
-))
+SHEET.add(
+    choice_question(
+        "mc_planar_one_view",
+        EXERCISE,
+        1,
+        answer=1,
+        n_choices=4,
+        lecture="09",
+        hint="look at the columns of Q that multiply w3 when every point has w3 = 0",
+    )
+)
+SHEET.add(
+    choice_question(
+        "mc_zhang_views",
+        EXERCISE,
+        1,
+        answer=2,
+        n_choices=4,
+        lecture="09",
+        hint="count unknowns of a skew-free K and equations per view",
+    )
+)
+SHEET.add_written(
+    WrittenQuestion(
+        "w_lab",
+        EXERCISE,
+        3,
+        lecture="09",
+        prompt="Calibrate the lab's detected corners with calibrate_views and report s, pi with error bars",
+    )
+)
 
 SHEET.set_order(["mc_planar_one_view", "mc_zhang_views", "zhang_intrinsics"])

@@ -30,70 +30,97 @@ def _random_rotvecs(rng, n):
 
 
 def _skew_cases(rng, hidden):
-    cases = [Case((np.array([1.0, 2.0, 3.0]),), "v = (1, 2, 3)"),
-             Case((np.zeros(3),), "v = 0")]
+    cases = [Case((np.array([1.0, 2.0, 3.0]),), "v = (1, 2, 3)"), Case((np.zeros(3),), "v = 0")]
     n = 6 if hidden else 1
     for v in rng.normal(size=(n, 3)):
         cases.append(Case((v,), f"v = {np.round(v, 3).tolist()}"))
     return cases
 
 
-SHEET.add(Question(
-    id="skew", exercise=EXERCISE, points=1,
-    signature="skew(v) -> (3, 3) array with skew(v) @ w == cross(v, w)",
-    reference=library_reference("rotation", "skew"), generate=_skew_cases,
-    compare=compare_close(rtol=1e-12, atol=1e-12, names=("skew(v)",)),
-    forbidden=ROTATION_FORBIDDEN, lecture="04",
-))
+SHEET.add(
+    Question(
+        id="skew",
+        exercise=EXERCISE,
+        points=1,
+        signature="skew(v) -> (3, 3) array with skew(v) @ w == cross(v, w)",
+        reference=library_reference("rotation", "skew"),
+        generate=_skew_cases,
+        compare=compare_close(rtol=1e-12, atol=1e-12, names=("skew(v)",)),
+        forbidden=ROTATION_FORBIDDEN,
+        lecture="04",
+    )
+)
 
 _OFF_AXIS = _unit([1.0, 2.0, 3.0])
 
 
 def _rodrigues_cases(rng, hidden):
-    cases = [Case((np.zeros(3),), "r = 0 (no rotation)"),
-             Case((np.array([0.0, 0.0, np.pi / 2]),), "a quarter turn about z"),
-             Case((np.array([np.pi, 0.0, 0.0]),), "angle pi about x")]
+    cases = [
+        Case((np.zeros(3),), "r = 0 (no rotation)"),
+        Case((np.array([0.0, 0.0, np.pi / 2]),), "a quarter turn about z"),
+        Case((np.array([np.pi, 0.0, 0.0]),), "angle pi about x"),
+    ]
     if hidden:
-        cases += [Case((np.array([1e-9, -2e-9, 5e-10]),), "a tiny angle (2e-9 rad)"),
-                  Case((np.pi * _OFF_AXIS,), "angle pi about (1, 2, 3)/sqrt(14)"),
-                  Case(((np.pi - 1e-6) * _unit([1, -2, 2]),), "angle pi - 1e-6 about (1, -2, 2)/3"),
-                  Case((np.array([0.0, -np.pi, 0.0]),), "angle pi about -y")]
+        cases += [
+            Case((np.array([1e-9, -2e-9, 5e-10]),), "a tiny angle (2e-9 rad)"),
+            Case((np.pi * _OFF_AXIS,), "angle pi about (1, 2, 3)/sqrt(14)"),
+            Case(((np.pi - 1e-6) * _unit([1, -2, 2]),), "angle pi - 1e-6 about (1, -2, 2)/3"),
+            Case((np.array([0.0, -np.pi, 0.0]),), "angle pi about -y"),
+        ]
     for r in _random_rotvecs(rng, 8 if hidden else 2):
         cases.append(Case((r,), f"r = {np.round(r, 3).tolist()}"))
     return cases
 
 
-SHEET.add(Question(
-    id="rodrigues", exercise=EXERCISE, points=2,
-    signature="rodrigues(r) -> R, r (3,) rotation vector in radians, R (3, 3)",
-    reference=library_reference("rotation", "rotvec_to_matrix"), generate=_rodrigues_cases,
-    compare=compare_close(rtol=1e-9, atol=1e-9, names=("R",)),
-    forbidden=ROTATION_FORBIDDEN, lecture="04",
-))
+SHEET.add(
+    Question(
+        id="rodrigues",
+        exercise=EXERCISE,
+        points=2,
+        signature="rodrigues(r) -> R, r (3,) rotation vector in radians, R (3, 3)",
+        reference=library_reference("rotation", "rotvec_to_matrix"),
+        generate=_rodrigues_cases,
+        compare=compare_close(rtol=1e-9, atol=1e-9, names=("R",)),
+        forbidden=ROTATION_FORBIDDEN,
+        lecture="04",
+    )
+)
 
 
 def _inverse_cases(rng, hidden):
-    rotvecs = [(np.zeros(3), "R = I (angle 0)"),
-               (np.array([0.3, -0.2, 0.9]), "a generic rotation"),
-               (np.array([np.pi, 0.0, 0.0]), "angle exactly pi about x"),
-               ((np.pi - 1e-6) * _unit([1, -2, 2]), "angle pi - 1e-6 about (1, -2, 2)/3")]
+    rotvecs = [
+        (np.zeros(3), "R = I (angle 0)"),
+        (np.array([0.3, -0.2, 0.9]), "a generic rotation"),
+        (np.array([np.pi, 0.0, 0.0]), "angle exactly pi about x"),
+        ((np.pi - 1e-6) * _unit([1, -2, 2]), "angle pi - 1e-6 about (1, -2, 2)/3"),
+    ]
     if hidden:
-        rotvecs += [(np.array([2e-9, 1e-9, -1e-9]), "a tiny angle (2.4e-9 rad)"),
-                    (np.pi * _OFF_AXIS, "angle exactly pi about (1, 2, 3)/sqrt(14)"),
-                    (np.pi * _unit([0.0, 1.0, -1.0]),
-                     "angle exactly pi about (0, 1, -1)/sqrt(2) (first column of R + I is zero)"),
-                    (np.array([0.0, 0.0, np.pi]), "angle exactly pi about z"),
-                    ((np.pi - 1e-9) * _unit([-2, 1, 0.5]), "angle pi - 1e-9 about (-2, 1, 0.5)"),
-                    ((np.pi - 1e-3) * _unit([0.2, 0.3, -1]), "angle pi - 1e-3")]
+        rotvecs += [
+            (np.array([2e-9, 1e-9, -1e-9]), "a tiny angle (2.4e-9 rad)"),
+            (np.pi * _OFF_AXIS, "angle exactly pi about (1, 2, 3)/sqrt(14)"),
+            (
+                np.pi * _unit([0.0, 1.0, -1.0]),
+                "angle exactly pi about (0, 1, -1)/sqrt(2) (first column of R + I is zero)",
+            ),
+            (np.array([0.0, 0.0, np.pi]), "angle exactly pi about z"),
+            ((np.pi - 1e-9) * _unit([-2, 1, 0.5]), "angle pi - 1e-9 about (-2, 1, 0.5)"),
+            ((np.pi - 1e-3) * _unit([0.2, 0.3, -1]), "angle pi - 1e-3"),
+        ]
     for r in _random_rotvecs(rng, 8 if hidden else 1):
         rotvecs.append((r, f"R of r = {np.round(r, 3).tolist()}"))
     return [Case((_rodrigues(r),), label) for r, label in rotvecs]
 
 
-SHEET.add(Question(
-    id="rotvec_from_matrix", exercise=EXERCISE, points=3,
-    signature="rotvec_from_matrix(R) -> r, R (3, 3) rotation matrix, r (3,) with |r| <= pi",
-    reference=library_reference("rotation", "matrix_to_rotvec"), generate=_inverse_cases,
-    compare=compare_rotvec(atol=1e-6),
-    forbidden=ROTATION_FORBIDDEN, lecture="04",
-))
+SHEET.add(
+    Question(
+        id="rotvec_from_matrix",
+        exercise=EXERCISE,
+        points=3,
+        signature="rotvec_from_matrix(R) -> r, R (3, 3) rotation matrix, r (3,) with |r| <= pi",
+        reference=library_reference("rotation", "matrix_to_rotvec"),
+        generate=_inverse_cases,
+        compare=compare_rotvec(atol=1e-6),
+        forbidden=ROTATION_FORBIDDEN,
+        lecture="04",
+    )
+)

@@ -18,8 +18,16 @@ import numpy as np
 
 #: dtype kinds that are graded: real floating point, signed and unsigned integers.
 REAL_KINDS = "fiu"
-_KIND_NAMES = {"c": "complex numbers", "b": "booleans", "O": "Python objects", "U": "strings",
-               "S": "bytes", "V": "structured records", "M": "dates", "m": "time spans"}
+_KIND_NAMES = {
+    "c": "complex numbers",
+    "b": "booleans",
+    "O": "Python objects",
+    "U": "strings",
+    "S": "bytes",
+    "V": "structured records",
+    "M": "dates",
+    "m": "time spans",
+}
 
 
 def _as_real_array(value):
@@ -54,8 +62,7 @@ def harvest(namespace, spec_file):
         args = []
         for j, (kind, value) in enumerate(kinds):
             key = "c%d_a%d" % (i, j)
-            args.append(inputs[key].copy() if kind == "array" else
-                        float(inputs[key]) if kind == "float" else value)
+            args.append(inputs[key].copy() if kind == "array" else float(inputs[key]) if kind == "float" else value)
         try:
             out = fn(*args)
             if n == 1:
