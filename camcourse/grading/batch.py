@@ -37,6 +37,7 @@ This module is the orchestration; each step lives in its own module
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import os
@@ -409,6 +410,19 @@ def _on_sigterm(signum, frame):
     raise Terminated
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM handled like Ctrl-C while the batch runs (only the main thread may set it)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+
+
 def grade_submissions(
     paths,
     output=None,
@@ -491,8 +505,7 @@ def grade_submissions(
         deadlines,
         {"progress": progress, "force": force, "keep_going": keep_going, "allow_unsafe": allow_unsafe},
     )
-    if budget is not None:
-        budget = v.as_positive_scalar(budget, "budget")
+    budget = None if budget is None else v.as_positive_scalar(budget, "budget")
     output = Path(output).absolute() if output else None
     outdir = Path(outdir).absolute() if outdir else (output.parent if output else Path.cwd())
     feedback_dir = Path(feedback).absolute() if feedback else None
@@ -501,54 +514,35 @@ def grade_submissions(
     mode = _select_mode(allow_unsafe, say)
 
     records, todo = _still_to_grade(state, subs, force, say)
-    bar = tqdm(
-        total=len(todo), disable=not progress, unit="notebook", desc="grading", file=sys.stderr, dynamic_ncols=True
-    )
     if len(todo) < len(subs):
         say(f"skipping {len(subs) - len(todo)} submission(s) already graded (recorded in {state.root})")
     run_id, secret = state.new_run() if todo else ("", b"")
     if seed is not None:
         secret = _default_secret(seed)
     jobs_list = _one_per_exercise(_prepare_all(todo, secret, run_id, mode.name))
-    bar.total = len(jobs_list)
-    bar.refresh()
+    bar = tqdm(total=len(jobs_list), disable=not progress, unit="notebook", desc="grading", file=sys.stderr)
 
     tmp_root = tempfile.mkdtemp(prefix="cg-")
     os.chmod(tmp_root, 0o711)  # kernels running as another user must reach their own folder
-    redact = Redactor(
-        everyone, [state.root, outdir, feedback_dir, review_dir] + [str(Path(p).absolute()) for p in paths]
-    )
+    hidden = [state.root, outdir, feedback_dir, review_dir] + [str(Path(p).absolute()) for p in paths]
+    redact = Redactor(everyone, hidden)
     limits = sandbox.KernelLimits(timeout=float(timeout), memory=int(memory_gb * 2**30), budget=budget)
     settings = _BatchSettings(limits, mode, keep_going, jobs, redact, tmp_root)
     out = ReportWriter(output, outdir, feedback_dir)
     batch = _Batch(settings, state, records, out)
-    old_term = None
-    if threading.current_thread() is threading.main_thread():
-        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        batch.run(jobs_list, bar, say)
+        with _sigterm_as_interrupt():
+            batch.run(jobs_list, bar, say)
     finally:
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
         # Render everything once more from the signed records: whatever anyone wrote over
         # these files meanwhile is replaced by the grader's own.
         final, _ = _signed_records(state)
         out.render(final)
         bar.close()
         shutil.rmtree(tmp_root, ignore_errors=True)
-    summary = render_gradebook(
-        final,
-        outdir=outdir,
-        roster=roster,
-        deadlines=deadlines,
-        late_penalty=late_penalty,
-        review_dir=review_dir,
-        gradebook=gradebook,
-        canvas=canvas,
-        state=state,
-        say=say,
-        submitted_students={s.student for s in everyone},
-    )
+    book = dict(outdir=outdir, roster=roster, deadlines=deadlines, late_penalty=late_penalty, review_dir=review_dir)
+    book.update(gradebook=gradebook, canvas=canvas, state=state, say=say)
+    summary = render_gradebook(final, submitted_students={s.student for s in everyone}, **book)
     return _results(batch, out, summary)
 
 
