@@ -664,28 +664,78 @@ def test_max_filter_is_scipys_maximum_filter():
 
 
 @pytest.mark.parametrize("stride", [1, 2, 3])
-def test_window_samples_are_the_cubic_spline_of_map_coordinates(stride):
+@pytest.mark.parametrize("apart", [False, True])  # corners close together (one shared crop) or not
+def test_window_gradients_are_the_cubic_spline_of_map_coordinates(stride, apart):
     from scipy import ndimage
 
-    from camcourse.features.refinement import _gradient_coefT, _window_samples
+    from camcourse.features.refinement import _spline_patches, _window_gradients
 
     rng = np.random.default_rng(stride)
-    stack = ndimage.gaussian_filter(rng.random((4, 40, 40)), (0, 1.5, 1.5))
-    coefT = _gradient_coefT(stack)
-    q = rng.uniform(17, 22, (3, 2))
+    img = rng.random((200, 210))
+    q0 = (100 + 60 * apart * np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]])) + rng.uniform(-4, 4, (4, 2))
+    hmax, reach = 7, 7 + 24  # a wide margin: the crops' borders have no effect (their spline's is ~0.27^d)
+    base, coef, crop = _spline_patches(img, q0, reach, 1.0)
+    assert coef.shape[0] == (4 if apart else 1)
+    q = q0 + rng.uniform(-2, 2, q0.shape)  # an iteration's centres, off the crops' centres
     idx = np.array([2, 0, 3])
-    hmax = 7
-    got = _window_samples(coefT, idx, q, hmax, stride)
+    gc, gr = _window_gradients(coef, crop[idx], q[idx] - base[idx], hmax // stride, stride)
+    # scipy's own spline (prefilter and evaluation) of the central differences of the picture
+    # smoothed as the crops are.
+    smooth = ndimage.gaussian_filter(img, 1.0, mode="nearest", truncate=3.0)
     off = stride * np.arange(-(hmax // stride), hmax // stride + 1)
     oc, orow = np.meshgrid(off, off)
+    g_row, g_col = np.gradient(smooth)
     for n, k in enumerate(idx):
-        p = q[n] + np.stack([oc.ravel(), orow.ravel()], -1)
-        g_row, g_col = np.gradient(stack[k])
-        for c, g in enumerate((g_col, g_row)):
-            # scipy's own spline (prefilter and evaluation) of the gradient component.
-            # (It pads the patch before its prefilter: the boundary's effect decays to ~1e-10 here.)
+        p = q[k] + np.stack([oc.ravel(), orow.ravel()], -1)
+        for got, g in ((gc, g_col), (gr, g_row)):
             want = ndimage.map_coordinates(g, [p[:, 1], p[:, 0]], order=3, mode="nearest", prefilter=True)
-            np.testing.assert_allclose(got[n, :, c], want, atol=1e-9)
+            np.testing.assert_allclose(got[n], want, atol=1e-6, rtol=0)  # float32 coefficients
+
+
+def _saddle_on_the_whole_picture(img, q, h, presmooth):
+    """The refinement's iteration written out with scipy's general spline sampling of the whole picture."""
+    from scipy import ndimage
+
+    from camcourse.features import refinement as R
+
+    smooth = ndimage.gaussian_filter(img, presmooth, mode="nearest", truncate=3.0)
+    splines = [ndimage.spline_filter(g, 3, mode="nearest") for g in np.gradient(smooth)][::-1]
+    out = []
+    for qk, hk in zip(q, h):
+        st = -(-hk // R.WINDOW_SAMPLES)
+        off = st * np.arange(-(hk // st), hk // st + 1.0)
+        d = np.stack([a.ravel() for a in np.meshgrid(off, off)], -1)
+        w = np.exp(-(d**2).sum(1) / (2 * (R.WEIGHT_FRACTION * hk) ** 2))
+        for _ in range(R.MAX_ITERATIONS):
+            p = qk + d
+            g = np.stack([ndimage.map_coordinates(s, p[:, ::-1].T, order=3, prefilter=False) for s in splines], -1)
+            A = (w[:, None, None] * g[:, :, None] * g[:, None, :]).sum(0)
+            new = np.linalg.solve(A, (w[:, None, None] * g[:, :, None] * g[:, None, :] @ p[..., None]).sum(0))[:, 0]
+            step, qk = np.linalg.norm(new - qk), new
+            if step <= R.TOLERANCE:
+                break
+        out.append(qk)
+    return np.array(out)
+
+
+def test_saddle_refinement_is_the_iteration_on_the_whole_picture():
+    # The detector's crop-based refinement (shared crop or one per corner, windows of two
+    # strides in one call) against the plain iteration on scipy's spline of the whole picture.
+    from camcourse.features.refinement import _refine_saddle
+
+    W = checkerboard((9, 6), 1.0)
+    cam = look_at(W.mean(0) + [2.0, -1.5, -11.0], W.mean(0), pi=(320.0, 240.0), s=(600.0, 600.0))
+    rng = np.random.default_rng(4)
+    img = np.clip(render_checkerboard(cam, (9, 6), 1.0) + rng.normal(0, 0.02, (480, 640)), 0, 1)
+    truth = cam.project(W)
+    start = truth + rng.uniform(-0.4, 0.4, truth.shape)
+    h = rng.choice([5, 8, 9, 12], len(truth))  # strides 1 and 2
+    want = _saddle_on_the_whole_picture(img, start, h, 1.0)
+    for pick in (np.arange(len(truth)), np.array([0, 8, 45, 53])):  # board-wide crop; four corners apart
+        got, runaway = _refine_saddle(img, start[pick], h[pick], np.full(len(pick), 2.0), 1.0)
+        assert not runaway.any()
+        np.testing.assert_allclose(got, want[pick], atol=2e-4)
+    assert np.abs(want - truth).max() < 0.1  # and it is the corner
 
 
 def test_block_mean_and_wide_blur_against_reshape_and_gaussian():

@@ -150,10 +150,21 @@ MAX_ITERATIONS, TOLERANCE = 15, 1e-3
 
 def _patches(img, base, size):
     """``(N, size, size)`` crops of ``img`` with top-left corners ``base = (col, row)`` (clamped)."""
+    return _crops(img, base, (size, size))
+
+
+def _crops(img, base, shape):
+    """``(N, rows, cols)`` crops of ``img`` of ``shape`` with top-left corners ``base = (col, row)``.
+
+    Pixels beyond the picture repeat its edge (the filters' ``"nearest"`` mode).
+    """
     H, W = img.shape
-    ar = np.arange(size)
-    rows = np.clip(base[:, 1, None] + ar, 0, H - 1)
-    cols = np.clip(base[:, 0, None] + ar, 0, W - 1)
+    R, C = shape
+    if len(base) and base.min() >= 0 and base[:, 1].max() + R <= H and base[:, 0].max() + C <= W:
+        # All inside: whole rows of each crop are copied at once.
+        return np.lib.stride_tricks.sliding_window_view(img, shape)[base[:, 1], base[:, 0]]
+    rows = np.clip(base[:, 1, None] + np.arange(R), 0, H - 1)
+    cols = np.clip(base[:, 0, None] + np.arange(C), 0, W - 1)
     return img[rows[:, :, None], cols[:, None, :]]
 
 
@@ -178,34 +189,93 @@ def _cubic_weights(t):
     return np.concatenate([u**3, 3 * t**3 - 6 * t**2 + 4, 3 * u**3 - 6 * u**2 + 4, t**3], axis=1) / 6.0
 
 
-def _window_samples(coefT, idx, q, hmax, stride=1):
-    """Cubic-spline samples of patches ``idx`` at ``q + stride * (dc, dr)``, ``|dc|, |dr| <= hmax // stride``.
+def _derivative_weights(wb):
+    """Weights ``(n, 6)`` on the coefficients at ``-2 .. 3`` that give the spline of the central difference.
 
-    ``coefT : (N, S, S, C)`` holds 2-D spline coefficients of each patch (``C``
-    channels), transposed: ``coefT[k, col, row]``. ``q : (n, 2)`` are the window
-    centres ``(col, row)`` in patch coordinates. Every sample of a window has the
-    same fractional part, so the spline reduces to one separable 4-tap filter per
-    window applied to integer crops: 8 taps a sample instead of the 16 (or 64 on a
-    stack) of ``map_coordinates``, and the crops are whole lines picked with
-    ``np.take`` (a fancy-indexed 2-D crop per window costs several times more).
-    Returns ``(n, L * L, C)`` (``L = 2 (hmax // stride) + 1``) in the order of
-    ``np.meshgrid(off, off)`` raveled (rows outer, columns inner).
+    With ``wb : (n, 4)`` the cubic weights of a sample, the cubic spline of the
+    central differences ``(c[j + 1] - c[j - 1]) / 2`` of the coefficients ``c`` at that
+    sample is ``sum_b wd[b] c[b]`` with ``wd[b] = (wb[b - 1] - wb[b + 1]) / 2``.
     """
-    n, S = len(idx), coefT.shape[1]
-    i0 = np.floor(q).astype(np.intp)  # (n, 2)
-    wc, wr = _cubic_weights(q[:, 0] - i0[:, 0]), _cubic_weights(q[:, 1] - i0[:, 1])
-    m = hmax // stride
-    L = 2 * m + 1
-    taps = stride * np.arange(-m, m + 1)[None, :] + np.arange(-1, 3)[:, None]  # (4, L)
-    cols = np.clip(i0[:, 0, None, None] + taps, 0, S - 1).reshape(n, 4 * L)
-    rows = np.clip(i0[:, 1, None, None] + taps, 0, S - 1).reshape(n, 4 * L)
-    lines = np.take(coefT.reshape(-1, *coefT.shape[2:]), idx[:, None] * S + cols, axis=0)
-    lines = lines.reshape(n, 4, L, *coefT.shape[2:])  # (n, 4, L, S rows, C)
-    bycol = sum(wc[:, b, None, None, None] * lines[:, b] for b in range(4))  # (n, L cols, S rows, C)
-    byrow = np.ascontiguousarray(bycol.transpose(0, 2, 1, 3)).reshape(n * S, L, -1)
-    picked = np.take(byrow, np.arange(n)[:, None] * S + rows, axis=0).reshape(n, 4, L, L, -1)
-    out = sum(wr[:, a, None, None, None] * picked[:, a] for a in range(4))  # (n, L rows, L cols, C)
-    return out.reshape(n, L * L, -1)
+    z = np.zeros((len(wb), 2))
+    padded = np.concatenate([z, wb, z], axis=1)  # coefficients at -3 .. 4
+    return 0.5 * (padded[:, :-2] - padded[:, 2:])
+
+
+def _spline_patches(img, q0, reach, presmooth):
+    """``(base, coef, idx)``: cubic-spline coefficients of the smoothed picture around ``q0``.
+
+    Either one crop ``(S, S)``, ``S = 2 reach + 2``, per corner, starting at ``base[k] =
+    floor(q0[k]) - reach`` ``(col, row)``, or, where the corners are close enough for
+    that to be fewer pixels, one crop around them all (``coef : (1, R, C)``, every
+    ``base`` its top-left corner). ``coef[idx[k]]`` is corner ``k``'s crop. The crops
+    are filtered in place, one array for the whole stack.
+    """
+    base = np.floor(q0).astype(int) - reach
+    size = 2 * reach + 2
+    lo, hi = base.min(axis=0), base.max(axis=0) + size
+    if np.prod(hi - lo) < len(base) * size**2:
+        coef = _crops(img, lo[None], tuple((hi - lo)[::-1])).astype(np.float32)
+        base, idx = np.broadcast_to(lo, base.shape), np.zeros(len(base), np.intp)
+    else:
+        coef, idx = _crops(img, base, (size, size)).astype(np.float32), np.arange(len(base))
+    for axis in (1, 2):
+        if presmooth > 0:
+            ndimage.gaussian_filter1d(coef, presmooth, axis=axis, mode="nearest", truncate=3.0, output=coef)
+    for axis in (1, 2):
+        ndimage.spline_filter1d(coef, 3, axis=axis, mode="nearest", output=coef)
+    return base, coef, idx
+
+
+def _band(M, w, L, step, tap_step, offset):
+    """Writes ``w[k, t]`` into ``M[k]`` at its flat positions ``offset + l * step + t * tap_step``, ``l < L``.
+
+    The non-zeros of a banded matrix (sample ``l`` reads taps ``t``) as one strided copy
+    instead of a scatter. ``M[k]`` must be C-contiguous and the positions inside it.
+    """
+    n, T = w.shape
+    assert offset + (L - 1) * step + (T - 1) * tap_step < M[0].size
+    origin = M[(slice(None),) + np.unravel_index(offset, M.shape[1:])]  # (n,) view at that position
+    view = np.lib.stride_tricks.as_strided(origin, (n, L, T), (M.strides[0], step * M.itemsize, tap_step * M.itemsize))
+    view[...] = w[:, None, :]
+
+
+def _window_gradients(coef, idx, q, m, stride=1):
+    """Gradient ``(d/dcol, d/drow)`` of crops ``idx`` at ``q + stride * (dc, dr)``, ``|dc|, |dr| <= m``.
+
+    ``coef : (N, R, C)`` are the crops' spline coefficients (:func:`_spline_patches`),
+    ``q : (n, 2)`` the window centres ``(col, row)`` in crop coordinates. The gradient
+    is the cubic spline of the central differences of the smoothed crop, evaluated as
+    central differences of its coefficients (both are linear and shift-invariant, so
+    they commute): one spline per crop instead of one per gradient component. Every
+    sample of a window has the same fractional part, so the spline is a separable
+    filter of 4 taps (6 along the differentiated axis) on one integer block around the
+    window: two banded matrices per window, applied as two batched matrix products
+    (one for the columns of both components, one for the rows).
+    Returns ``(g_col, g_row)``, ``(n, L * L)`` each (``L = 2 m + 1``), rows outer and
+    columns inner as in ``np.meshgrid(off, off)`` raveled.
+    """
+    n, L = len(idx), 2 * m + 1
+    size = 2 * stride * m + 6  # taps -2 .. 3 beyond the outermost samples
+    i0 = np.floor(q).astype(np.intp)
+    wb = _cubic_weights((q - i0).ravel()).reshape(n, 2, 4)
+    wd = _derivative_weights(wb.reshape(2 * n, 4)).reshape(n, 2, 6)
+    lo = i0 - stride * m - 2
+    if lo.min(initial=0) < 0 or np.any(lo.max(axis=0, initial=0) + size > np.array(coef.shape[:0:-1])):
+        raise ValueError("window outside its crop")  # a bug, not bad input: crops are sized for the windows
+    blocks = np.lib.stride_tricks.sliding_window_view(coef, (size, size), axis=(1, 2))
+    block = blocks[idx, lo[:, 1], lo[:, 0]]  # (n, size rows, size cols)
+    # Banded weights: sample l reads block lines stride * l + (0 .. 5) with the derivative
+    # taps, lines stride * l + (1 .. 4) with the plain ones.
+    cols = np.zeros((n, size, 2 * L), np.float32)  # [k, column, d/dcol samples | plain samples]
+    _band(cols, wd[:, 0], L, stride * 2 * L + 1, 2 * L, 0)
+    _band(cols, wb[:, 0], L, stride * 2 * L + 1, 2 * L, 2 * L + L)
+    by_col = block @ cols  # (n, rows, 2 L)
+    rows = np.zeros((n, 2, L, size), np.float32)  # [k, plain | derivative, sample, row]
+    _band(rows[:, 0], wb[:, 1], L, size + stride, 1, 1)
+    _band(rows[:, 1], wd[:, 1], L, size + stride, 1, 0)
+    g_col = rows[:, 0] @ by_col[:, :, :L]
+    g_row = rows[:, 1] @ by_col[:, :, L:]
+    return g_col.reshape(n, -1).astype(float), g_row.reshape(n, -1).astype(float)
 
 
 def _windows(spacing, lo=WINDOW_MIN, hi=WINDOW_MAX):
@@ -239,109 +309,96 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     """
     q0 = np.asarray(q, float)
     N = len(q0)
-    strides = -(-np.asarray(h) // WINDOW_SAMPLES)
-    if N and strides.min() != strides.max():
-        # Each corner is sampled at its own window's stride (a small window near the frame
-        # must not be thinned out because a large one elsewhere is): one batch per stride.
-        out, runaway = np.empty_like(q0), np.zeros(N, bool)
-        for st in np.unique(strides):
-            k = strides == st
-            out[k], runaway[k] = _refine_saddle(
-                img,
-                q0[k],
-                h[k],
-                cap[k],
-                presmooth,
-                None if dirs is None else dirs[k],
-                None if height is None else height[k],
-            )
+    out, runaway = q0.copy(), np.zeros(N, bool)
+    if N == 0:
         return out, runaway
-    hmax = int(h.max())
-    margin = int(np.ceil(3 * presmooth)) + 2
-    reach = hmax + int(np.ceil(cap.max())) + margin
-    base = np.floor(q0).astype(int) - reach
-    stack = _patches(img, base, 2 * reach + 2)
-    if presmooth > 0:
-        stack = ndimage.gaussian_filter(stack, (0, presmooth, presmooth), mode="nearest", truncate=3.0)
+    h = np.asarray(h)
+    # One set of crops for every corner, sized for the largest window and cap; the 6 taps
+    # of the differentiated axis reach 3 pixels beyond a window's outermost sample.
+    margin = int(np.ceil(3 * presmooth)) + 3
+    reach = int(h.max()) + int(np.ceil(cap.max())) + margin
+    base, coef, crop = _spline_patches(img, q0, reach, presmooth)
     # Cubic splines keep the window's samples symmetric about q (the true corner's fixed
-    # point); bilinear sampling costs about 0.01 px. Each patch is its own 2-D spline.
+    # point); bilinear sampling costs about 0.01 px. Each crop is its own 2-D spline.
     # (The central differences' extra smoothing matters: the spline's own derivative moved
     # a border corner of right05.jpg by 2 px.)
-    coefT = _gradient_coefT(stack)
-    stride = -(-hmax // WINDOW_SAMPLES)
-    off = stride * np.arange(-(hmax // stride), hmax // stride + 1, dtype=float)
-    oc, orow = np.meshgrid(off, off)
-    offsets = np.stack([oc.ravel(), orow.ravel()], axis=-1)  # (K, 2)
-    inside = np.abs(offsets[None]).max(axis=-1) <= h[:, None]
-    w = np.exp(-(offsets**2).sum(-1)[None] / (2 * (WEIGHT_FRACTION * h[:, None]) ** 2)) * inside
-    q = q0 - base  # patch coordinates
-    start = q.copy()
-    active = np.ones(N, bool)
-    runaway = np.zeros(N, bool)
+    strides = -(-h // WINDOW_SAMPLES)
+    for st in np.unique(strides):
+        # Each corner is sampled at its own window's stride (a small window near the frame
+        # must not be thinned out because a large one elsewhere is).
+        k = np.flatnonzero(strides == st)
+        out[k], runaway[k] = _iterate_saddle(
+            coef,
+            q0[k] - base[k],
+            crop[k],
+            h[k],
+            cap[k],
+            int(st),
+            None if dirs is None else dirs[k],
+            None if height is None else height[k],
+        )
+    return out + base, runaway
+
+
+def _iterate_saddle(coef, start, idx, h, cap, stride, dirs, height):
+    """The iteration of :func:`_refine_saddle` for corners sharing one stride, in crop coordinates."""
+    m = int(h.max()) // stride
+    off = stride * np.arange(-m, m + 1, dtype=float)
+    oc, orow = (a.ravel() for a in np.meshgrid(off, off))  # (K,) each
+    inside = np.maximum(np.abs(oc), np.abs(orow))[None] <= h[:, None]
+    w = np.exp(-(oc**2 + orow**2)[None] / (2 * (WEIGHT_FRACTION * h[:, None]) ** 2)) * inside
+    q = start.copy()
+    active = np.ones(len(q), bool)
+    runaway = np.zeros(len(q), bool)
     for _ in range(MAX_ITERATIONS):
-        idx = np.flatnonzero(active)
-        p = q[idx, None, :] + offsets[None]
-        g = _window_samples(coefT, idx, q[idx], hmax, stride)
-        wi = w[idx]
+        a = np.flatnonzero(active)
+        gc, gr = _window_gradients(coef, idx[a], q[a], m, stride)
+        wi = w[a]
         if dirs is not None:
-            wi = wi * _edge_band(g, p - q[idx, None, :], dirs[idx], height[idx])
-        new, ok = _solve_orthogonality(wi, g[..., 0], g[..., 1], p, q[idx])
-        far = np.linalg.norm(new - start[idx], axis=1) > cap[idx]
-        runaway[idx[far]] = True
-        new[far] = q[idx][far]
-        step = np.linalg.norm(new - q[idx], axis=1)
-        q[idx] = new
-        active[idx[(step <= TOLERANCE) | far | ~ok]] = False
+            wi = wi * _edge_band(gc, gr, oc, orow, dirs[a], height[a])
+        move, ok = _solve_orthogonality(wi, gc, gr, oc, orow)
+        new = q[a] + move
+        far = np.linalg.norm(new - start[a], axis=1) > cap[a]
+        runaway[a[far]] = True
+        move[far] = 0.0
+        q[a] += move
+        active[a[(np.linalg.norm(move, axis=1) <= TOLERANCE) | far | ~ok]] = False
         if not active.any():
             break
-    return q + base, runaway
+    return q, runaway
 
 
-def _gradient_coefT(stack):
-    """Cubic-spline coefficients of the gradient ``(d/dcol, d/drow)`` of each patch of ``stack (N, S, S)``.
+def _solve_orthogonality(w, gc, gr, oc, orow):
+    """The move ``x - q`` solving ``(sum w g g^T) x = sum w g g^T p`` in each window, in closed form.
 
-    Returned transposed, ``(N, S cols, S rows, 2)``, the layout :func:`_window_samples`
-    reads. Each component is filtered as its own contiguous stack and written straight
-    into that layout: the same numbers as filtering an interleaved ``(N, S, S, 2)`` stack,
-    without its strided lines and a transposed copy (about 1.5 times faster).
+    ``w, gc, gr : (n, K)`` weights and gradient components at the samples ``p = q +
+    (oc, orow)`` (offsets ``(K,)`` each). Written with the offsets, ``x = q + (sum w g
+    g^T)^-1 sum w g (g . (p - q))``, so that no sample positions are formed. Returns
+    ``(move, ok)``; where the system is singular (no edges in the window) the move is 0
+    and ``ok`` False. Written out rather than with ``np.matmul``/``np.linalg.solve``: on
+    batches of 2 x 2 systems those spend their time in set-up, not in arithmetic.
     """
-    g_row, g_col = np.gradient(stack, axis=(1, 2))
-    N, S = stack.shape[:2]
-    out = np.empty((N, stack.shape[2], S, 2))
-    for k, g in enumerate((g_col, g_row)):
-        c = ndimage.spline_filter1d(g, 3, axis=1, mode="nearest")
-        out[..., k] = ndimage.spline_filter1d(c, 3, axis=2, mode="nearest").transpose(0, 2, 1)
-    return out
-
-
-def _solve_orthogonality(w, gc, gr, p, q):
-    """The 2 x 2 system ``(sum w g g^T) x = sum w g g^T p`` of each window, solved in closed form.
-
-    ``w, gc, gr : (n, K)`` weights and gradient components, ``p : (n, K, 2)`` sample
-    positions. Returns ``(x, ok)``; where the system is singular (no edges in the
-    window) ``x`` is ``q`` and ``ok`` False. Written out rather than with
-    ``np.matmul``/``np.linalg.solve``: on batches of 2 x 2 systems those spend their
-    time in set-up (and BLAS threads), not in arithmetic.
-    """
-    wcc, wcr, wrr = (w * gc * gc).sum(1), (w * gc * gr).sum(1), (w * gr * gr).sum(1)
-    gp = gc * p[..., 0] + gr * p[..., 1]
-    bc, br = (w * gc * gp).sum(1), (w * gr * gp).sum(1)
+    dot = np.einsum  # one pass per sum, no product array
+    wgc, wgr = w * gc, w * gr
+    go = gc * oc + gr * orow
+    wcc, wcr, wrr = dot("nk,nk->n", wgc, gc), dot("nk,nk->n", wgc, gr), dot("nk,nk->n", wgr, gr)
+    bc, br = dot("nk,nk->n", wgc, go), dot("nk,nk->n", wgr, go)
     det = wcc * wrr - wcr**2
     ok = det > 1e-12 * np.maximum(wcc + wrr, 1e-300) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        x = np.stack([(wrr * bc - wcr * br) / det, (wcc * br - wcr * bc) / det], -1)
-    return np.where(ok[:, None], x, q), ok
+        move = np.stack([(wrr * bc - wcr * br) / det, (wcc * br - wcr * bc) / det], -1)
+    return np.where(ok[:, None], move, 0.0), ok
 
 
-def _edge_band(g, d, dirs, height):
-    """0/1 weights: gradient ``g`` normal to edge ``e`` and offset ``d`` within the band of ``e``'s line."""
-    gn = np.linalg.norm(g, axis=-1) + 1e-300
+def _edge_band(gc, gr, oc, orow, dirs, height):
+    """0/1 weights: gradient ``g`` normal to edge ``e`` and offset ``(oc, orow)`` within the band of ``e``'s line."""
+    gn = np.hypot(gc, gr) + 1e-300
     cos_min = np.cos(np.radians(90.0 - EDGE_ANGLE))
-    keep = np.zeros(g.shape[:2], bool)
+    keep = np.zeros(gc.shape, bool)
     for k in range(2):
-        e = dirs[:, None, k, :]  # (n, 1, 2)
-        along = np.abs((g * e).sum(-1)) / gn  # |cos| gradient vs edge
-        off = np.abs(d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0])  # distance to the line
+        ec, er = dirs[:, k, 0, None], dirs[:, k, 1, None]  # (n, 1) each
+        along = np.abs(gc * ec + gr * er) / gn  # |cos| gradient vs edge
+        off = np.abs(oc * er - orow * ec)  # distance to the line
         keep |= (along < cos_min) & (off < EDGE_BAND * height[:, None])
     return keep
 
