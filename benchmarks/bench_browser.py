@@ -14,6 +14,12 @@ under the inline backend (a PNG per update) and once under ipympl
 - drag: ``DRAGS`` drags of the handle, 20 mouse moves 16 ms apart (a burst
   of slider events at 60 Hz); the time from the last input event (the
   release) to the last picture, and how many pictures the burst produced.
+- stages: each press split, from the messages the page sends and receives
+  and the kernel's own stamps on its messages (``browser_lab.press_stages``):
+  keydown -> comm message sent -> kernel busy -> picture message -> page ->
+  DOM -> painted (medians).
+- floor: the same presses on a bare slider that swaps precomputed pictures
+  or a Label's text (:data:`FLOORS`): what no explorer can go below.
 - kernel: the median of one ``update`` as the notebook runs it (the widget
   built, so the picture is made and sent) in a plain process, next to
   ``bench_widgets``' update plus ``fig.canvas.draw()``.
@@ -54,6 +60,49 @@ EXPLORERS = [
     ("SensorExplorer", "exposure_time=1 / 15, iso=1600, f_number=8.0, brightness=1e6", "10"),
     ("BayerExplorer", 'method="bilinear", zoom=2', "11"),
 ]
+# The transport floor of this stack: a bare slider whose observer sets an
+# ipywidgets.Image to one of two precomputed pictures, or a Label's text. No
+# computation, no drawing, no encoding: what is left of a press is the trip
+# page -> kernel -> page and the picture's way onto the screen. Kinds: "label";
+# "tiny" (8 x 8 PNGs); "real" (two live PNGs of the distortion explorer, so of a
+# real size and content); "real-jpeg" and "real-url" (the same as JPEG, quality
+# 90, and as data: URLs instead of blobs: neither was quicker, 18:08 today).
+# The pictures are shown at their own size (an Image in a VBox is otherwise
+# stretched to the box's width: an 8 x 8 PNG would be painted 844 x 844).
+FLOOR_SETUP = """
+import ipywidgets as W, numpy as np
+from camcourse.widgets._base import _encode_png
+def floor(kind):
+    s = W.FloatSlider(value=0.0, min=0.0, max=10.0, step=0.1, continuous_update=True)
+    if kind == "label":
+        out = W.Label("0.0")
+        out.add_class("camcourse-probe-text")
+        s.observe(lambda c: setattr(out, "value", f"{c['new']:.1f}"), "value")
+        return W.VBox([s, out])
+    if kind == "tiny":
+        pics = [_encode_png(np.full((8, 8, 4), (v, 128, 255 - v, 255), np.uint8)) for v in (0, 255)]
+    else:
+        d = widgets.DistortionExplorer()
+        d.widget
+        pics = [d.live_png(), d.update(k1=0.3).live_png()]
+        d.close()
+    fmt = "png"
+    if kind == "real-jpeg":
+        import io
+        from PIL import Image
+        def jpeg(png):
+            buf = io.BytesIO()
+            Image.open(io.BytesIO(png)).convert("RGB").save(buf, format="jpeg", quality=90)
+            return buf.getvalue()
+        pics, fmt = [jpeg(x) for x in pics], "jpeg"
+    if kind == "real-url":
+        import base64
+        pics, fmt = [b"data:image/png;base64," + base64.b64encode(x) for x in pics], "url"
+    out = W.Image(value=pics[0], format=fmt, layout=W.Layout(align_self="flex-start"))
+    s.observe(lambda c: setattr(out, "value", pics[int(round(c["new"] * 10)) % 2]), "value")
+    return W.VBox([s, out])
+"""
+FLOORS = [("floor: Label", "label"), ("floor: 8x8 PNG", "tiny"), ("floor: explorer PNG", "real")]
 PRESSES = 10
 DRAGS = 3
 KEYS = ("ArrowRight", "ArrowRight", "ArrowLeft", "ArrowLeft")
@@ -90,9 +139,17 @@ print(json.dumps(out))
 
 
 def notebook(backend: str) -> dict:
-    cells = [f"%matplotlib {backend}\nfrom camcourse import widgets"]
+    """Cell 0 sets the backend, cells 1.. hold the explorers, then the floor cases (:data:`FLOORS`)."""
+    cells = [f"%matplotlib {backend}\nfrom camcourse import widgets\n{FLOOR_SETUP}"]
     cells += [f"ex{i} = widgets.{name}({args})\nex{i}.widget" for i, (name, args, _) in enumerate(EXPLORERS)]
+    cells += [f"floor({kind!r})" for _, kind in FLOORS]
     return browser_lab.code_notebook(cells)
+
+
+def cases():
+    """(name, cell, drag it?) of every timed case, in the order of :func:`notebook`'s cells."""
+    out = [(cls, i + 1, True) for i, (cls, _, _) in enumerate(EXPLORERS)]
+    return out + [(name, len(EXPLORERS) + 1 + j, False) for j, (name, _) in enumerate(FLOORS)]
 
 
 def _pct(xs, q):
@@ -120,18 +177,21 @@ def measure_backend(playwright, backend: str, pythonpath=None, presses=PRESSES, 
                 page.evaluate(browser_lab.INSTALL_PROBES)
                 where = browser_lab.kernel_run(page, "import camcourse.widgets as w; print(w.__file__)").strip()
                 print(f"  {backend}: the kernel runs {where}", flush=True)
-                for i, (cls, _, _) in enumerate(EXPLORERS):
-                    cell = i + 1
+                for cls, cell, dragged in cases():
                     handle = browser_lab.slider_handle(page, cell)
                     handle.scroll_into_view_if_needed()
                     page.wait_for_timeout(300)
                     handle.focus()
-                    lat = [browser_lab.press(page, cell, KEYS[k % len(KEYS)]) for k in range(presses)]
-                    drag_res = [browser_lab.drag(page, cell, 40 if k % 2 == 0 else -40) for k in range(drags)]
+                    stages = [browser_lab.press_stages(page, cell, KEYS[k % len(KEYS)]) for k in range(presses)]
+                    lat = [None if st is None else st["total"] for st in stages]
+                    drag_res = [
+                        browser_lab.drag(page, cell, 40 if k % 2 == 0 else -40) for k in range(drags if dragged else 0)
+                    ]
                     results[cls] = {
                         "press": [x for x in lat if x is not None],
                         "missed": sum(x is None for x in lat),
                         "drag": drag_res,
+                        "stages": [st for st in stages if st is not None and "kernel" in st],
                     }
                     done = [x for x in lat if x is not None]
                     print(
@@ -172,7 +232,7 @@ def report(kernel: dict, browser: dict, label: str = ""):
         f"{'explorer':20s} {'nb':>3s} {'kernel':>7s} {'+draw':>6s} | {'backend':8s} {'press med':>9s} "
         f"{'p95':>6s} {'n':>3s} | {'drag last':>9s} {'pics/events':>11s}"
     )
-    for cls, _, nb in EXPLORERS:
+    for cls, nb in [(c, nb) for c, _, nb in EXPLORERS] + [(f, "") for f, _ in FLOORS]:
         k = kernel.get(cls, {})
         for backend, res in browser.items():
             r = res.get(cls)
@@ -187,6 +247,21 @@ def report(kernel: dict, browser: dict, label: str = ""):
                 f"{_pct(p, 0.95):6.1f} {len(p):3d} | {statistics.median(last) if last else float('nan'):9.1f} "
                 f"{pics:>11s}" + (f"  ({r['missed']} presses without a picture)" if r["missed"] else "")
             )
+    print(
+        "\nstages of a key press, medians (ms): keydown -> comm message sent -> kernel busy -> picture message "
+        "stamped -> received by the page -> in the DOM -> painted; idle = kernel idle after the picture message"
+    )
+    names = ("key_to_send", "to_kernel", "kernel", "to_page", "to_dom", "to_paint", "total", "idle_after")
+    print(f"{'case':20s} {'backend':8s} " + " ".join(f"{n:>11s}" for n in names) + f" {'kB':>6s} {'echo':>4s}")
+    for cls in [c for c, _, _ in EXPLORERS] + [f for f, _ in FLOORS]:
+        for backend, res in browser.items():
+            st = (res.get(cls) or {}).get("stages") or []
+            if not st:
+                continue
+            med = [statistics.median(x[n] for x in st) for n in names]
+            kb = statistics.median(x["bytes"] for x in st) / 1e3
+            echo = statistics.median(x["echoes"] for x in st)
+            print(f"{cls:20s} {backend:8s} " + " ".join(f"{m:11.1f}" for m in med) + f" {kb:6.1f} {echo:4.0f}")
     load = os.getloadavg()
     print(
         f"(load average 1/5/15 min: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; "

@@ -272,14 +272,37 @@ INSTALL_PROBES = """() => {
   document.addEventListener('pointerup', () => L.moves.push(performance.now()), true);
   const areas = [...document.querySelectorAll('.jp-Cell')].map(c => c.querySelector('.jp-Cell-outputArea'));
   const cellOf = (node) => areas.findIndex(a => a && a.contains(node));
+  // Every comm message the page sends and every iopub message it receives,
+  // when it crossed the kernel connection (page clock) and, for the kernel's,
+  // the header date the kernel stamped it with (wall clock, same machine).
+  L.msgs = [];
+  const panel = window.__panel;
+  if (panel) panel.sessionContext.session.kernel.anyMessage.connect((_, a) => {
+    const m = a.msg, c = m.content || {}, d = c.data || {};
+    if (a.direction === 'send' && m.header.msg_type !== 'comm_msg') return;
+    if (a.direction === 'recv' && m.channel !== 'iopub') return;
+    L.msgs.push({dir: a.direction, t: performance.now(), type: m.header.msg_type, id: m.header.msg_id,
+                 parent: m.parent_header && m.parent_header.msg_id, date: m.header.date,
+                 state: c.execution_state, method: d.method, nbuf: (m.buffers || []).length,
+                 bytes: (m.buffers || []).reduce((s, b) => s + (b.byteLength || 0), 0)});
+  });
   const seen = (img, tm) => {
     const src = img.src;
     img.decode().then(() => requestAnimationFrame(() => {
       if (img.isConnected && img.src === src) L.pics.push({cell: cellOf(img), t: performance.now(), tm, src});
     })).catch(() => {});
   };
+  // A text picture (the transport-floor Label of bench_browser): painted at the next frame.
+  const textBox = (node) => {
+    const el = node.nodeType === 1 ? node : node.parentElement;
+    return el && el.closest('.camcourse-probe-text');
+  };
   const obs = new MutationObserver((records) => {
     const tm = performance.now();
+    const boxes = new Set(records.filter(r => r.type !== 'attributes').map(r => textBox(r.target)).filter(b => b));
+    for (const box of boxes) {
+      requestAnimationFrame(() => L.pics.push({cell: cellOf(box), t: performance.now(), tm, src: box.textContent}));
+    }
     for (const r of records) {
       if (r.type === 'attributes' && r.target.tagName === 'IMG') seen(r.target, tm);
       for (const n of r.addedNodes || []) {
@@ -290,7 +313,7 @@ INSTALL_PROBES = """() => {
     }
   });
   for (const a of areas) if (a) obs.observe(a, {childList: true, subtree: true, attributes: true,
-                                                  attributeFilter: ['src']});
+                                                  characterData: true, attributeFilter: ['src']});
   const draw = CanvasRenderingContext2D.prototype.drawImage;
   CanvasRenderingContext2D.prototype.drawImage = function (...args) {
     const r = draw.apply(this, args);
@@ -346,6 +369,66 @@ def press(page, cell: int, key: str) -> float | None:
         return None
     t_key = page.evaluate("() => window.__lat.keys[window.__lat.keys.length - 1]")
     return pics[n0]["t"] - t_key
+
+
+# The stages of the last key press in a cell, on the page's clock (ms): the
+# keydown, the slider's comm message sent, the kernel's busy status, its
+# first message with binary buffers (the picture) and its idle status, each
+# stamped by the kernel (``*_k``, its wall clock moved to the page's) and
+# received by the page (``*_r``); the picture's DOM mutation and its paint.
+STAGES = """([cell, tkey]) => {
+  const L = window.__lat, origin = performance.timeOrigin;
+  const kt = (d) => (d ? Date.parse(d) - origin : null);
+  const sends = L.msgs.filter(m => m.dir === 'send' && m.t >= tkey && m.type === 'comm_msg');
+  if (!sends.length) return null;
+  const s = sends[0];
+  const mine = L.msgs.filter(m => m.dir === 'recv' && m.parent === s.id);
+  const busy = mine.find(m => m.type === 'status' && m.state === 'busy');
+  const idle = mine.find(m => m.type === 'status' && m.state === 'idle');
+  const pic = mine.find(m => m.type === 'comm_msg' && m.nbuf > 0) ||
+              mine.find(m => m.type === 'comm_msg' && m.method === 'update');
+  const echo = mine.filter(m => m.method === 'echo_update').length;
+  const p = L.pics.filter(q => q.cell === cell && q.t >= tkey)[0];
+  if (!busy || !idle || !pic || !p) return null;
+  return {key: tkey, send: s.t, busy_k: kt(busy.date), busy_r: busy.t, pic_k: kt(pic.date), pic_r: pic.t,
+          idle_k: kt(idle.date), idle_r: idle.t, dom: p.tm, paint: p.t, sends: sends.length,
+          replies: mine.length, echoes: echo, bytes: pic.bytes};
+}"""
+
+
+def press_stages(page, cell: int, key: str) -> dict | None:
+    """Press ``key`` as :func:`press` does; the :data:`STAGES` of that press as intervals (ms), or None.
+
+    ``key_to_send``: keydown to the comm message leaving the page;
+    ``to_kernel``: to the kernel starting on it (busy); ``kernel``: to the
+    picture message stamped; ``to_page``: to the page receiving it;
+    ``to_dom``: to the picture in the DOM; ``to_paint``: to the frame that
+    paints it (decoded); ``total`` = keydown to paint; ``idle_after``: the
+    kernel's idle status after the picture message (the slider's next
+    message waits for it).
+    """
+    n0 = len(_pics(page, cell))
+    page.keyboard.press(key)
+    pics = wait_quiet(page, cell, n0)
+    if len(pics) <= n0:
+        return None
+    t_key = page.evaluate("() => window.__lat.keys[window.__lat.keys.length - 1]")
+    st = page.evaluate(STAGES, [cell, t_key])
+    if st is None:  # the picture came, but its messages were not all seen
+        return {"total": pics[n0]["t"] - t_key}
+    return {
+        "total": st["paint"] - st["key"],
+        "key_to_send": st["send"] - st["key"],
+        "to_kernel": st["busy_k"] - st["send"],
+        "kernel": st["pic_k"] - st["busy_k"],
+        "to_page": st["pic_r"] - st["pic_k"],
+        "to_dom": st["dom"] - st["pic_r"],
+        "to_paint": st["paint"] - st["dom"],
+        "idle_after": st["idle_k"] - st["pic_k"],
+        "sends": st["sends"],
+        "echoes": st["echoes"],
+        "bytes": st["bytes"],
+    }
 
 
 def slider_handle(page, cell: int, index: int = 0):
