@@ -242,7 +242,7 @@ def test_a_failed_update_leaves_the_coalescing_ready():
 
 @pytest.mark.parametrize("alpha", [255, 90])
 def test_png_encoder_round_trips_through_pillow(alpha):
-    """The live pictures' own PNG writer: Pillow reads back the same pixels (RGB when opaque, else RGBA)."""
+    """The live pictures' own PNG writer: Pillow reads back the same pixels (RGB when opaque, unless asked to keep the alpha)."""
     from PIL import Image
 
     rng = np.random.default_rng(3)
@@ -251,9 +251,10 @@ def test_png_encoder_round_trips_through_pillow(alpha):
     rgba[..., 3] = 255
     rgba[5, 7, 3] = alpha
     for level in (0, 1, 6):
-        img = Image.open(io.BytesIO(widgets._encode_png(rgba, level)))
-        assert img.mode == ("RGB" if alpha == 255 else "RGBA")
-        np.testing.assert_array_equal(np.asarray(img.convert("RGBA")), rgba)
+        for drop_alpha in (False, True):
+            img = Image.open(io.BytesIO(widgets._encode_png(rgba, level, drop_alpha=drop_alpha)))
+            assert img.mode == ("RGB" if alpha == 255 and drop_alpha else "RGBA")
+            np.testing.assert_array_equal(np.asarray(img.convert("RGBA")), rgba)
     with pytest.raises(ValueError, match=r"pixels must be an \(H, W, 4\) uint8 array"):
         widgets._encode_png(rgba[..., :3])
 

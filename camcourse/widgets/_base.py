@@ -111,19 +111,23 @@ def _png_chunk(kind: bytes, data: bytes) -> bytes:
     return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
 
-def _encode_png(pixels, level=_PNG_LEVEL) -> bytes:
+def _encode_png(pixels, level=_PNG_LEVEL, *, drop_alpha=True) -> bytes:
     """PNG bytes of an (H, W, 4) uint8 RGBA buffer (the Agg canvas), without metadata.
 
     Written here rather than by Pillow, whose encoder tries every PNG row
     filter on every row: a figure is mostly flat colour, which deflate packs
     well unfiltered, so the row filter buys a few per cent of size for three
-    times the time. An opaque buffer (every figure here) is stored as RGB,
-    a quarter fewer bytes to deflate and to send.
+    times the time. With ``drop_alpha`` an opaque buffer is stored as RGB,
+    a quarter fewer bytes to deflate and to keep; without it the pixels are
+    written as RGBA, each row one contiguous copy: picking three bytes of
+    every four costs more than deflating the fourth (1-5 ms against 0.1 ms
+    for an explorer's picture), so the inline live pictures keep the alpha
+    (:meth:`Explorer._live_pixels_png`).
     """
     pixels = np.asarray(pixels)
     if pixels.ndim != 3 or pixels.shape[2] != 4 or pixels.dtype != np.uint8:
         raise ValueError(f"pixels must be an (H, W, 4) uint8 array, got {pixels.dtype} {pixels.shape}")
-    if (pixels[..., 3] == 255).all():
+    if drop_alpha and (pixels[..., 3] == 255).all():
         pixels, colour_type = pixels[..., :3], 2
     else:
         colour_type = 6
@@ -632,7 +636,9 @@ class Explorer:
 
     def _live_pixels_png(self, level=_PNG_LEVEL):
         rows, cols = self.crop
-        return _encode_png(np.asarray(self.fig.canvas.buffer_rgba())[rows, cols], level)
+        # The alpha is kept for speed, but dropped from the first picture (level 6), which
+        # the notebook keeps in its widget state: there bytes count, not time.
+        return _encode_png(np.asarray(self.fig.canvas.buffer_rgba())[rows, cols], level, drop_alpha=level >= 6)
 
     def live_png(self):
         """The picture the live view shows now, as PNG bytes (what :attr:`widget` sends).
