@@ -505,7 +505,10 @@ class Explorer:
                 # it shows beside it, and without a full redraw.
                 view.handle_draw = lambda event: self._refresh()
             else:
-                self._view = view = w.Image(format="png")
+                # Shown at its own size: a box would otherwise stretch the
+                # picture to its width (resampled, blurred, and repainted at
+                # that size on every update); it still shrinks to a narrower page.
+                self._view = view = w.Image(format="png", layout=w.Layout(align_self="flex-start"))
             boxes = list(self._controls.values())
             per_column = 4 if len(boxes) > 6 else 3
             columns = [w.VBox(boxes[i : i + per_column]) for i in range(0, len(boxes), per_column)]
