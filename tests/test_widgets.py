@@ -402,7 +402,7 @@ def test_aperture_stopping_down_sharpens_the_scene():
     ex = ApertureExplorer(f_number=1.4)
     blur = []
     for n in (1.4, 4.0, 16.0):
-        img = ex.update(f_number=n).artists["image"].get_array()
+        img = ex.update(f_number=n).values["image"]
         blur.append(float(np.mean(np.abs(np.asarray(img) - ex.scene))))
     assert blur[0] > blur[1] > blur[2]
     # The focused book (the striped one, where the default focus lies) stays sharp at every aperture.
@@ -711,7 +711,7 @@ def test_bayer_mosaic_keeps_one_colour_per_pixel():
     np.testing.assert_array_equal(raw[0::2, 1::2], rgb[0::2, 1::2, 1])
     np.testing.assert_array_equal(raw[1::2, 0::2], rgb[1::2, 0::2, 1])
     np.testing.assert_array_equal(raw[1::2, 1::2], rgb[1::2, 1::2, 2])
-    shown = np.asarray(ex.artists["mosaic"].get_array())
+    shown = np.asarray(ex.artists["mosaic"].get_array())[..., :3].astype(int)  # RGBA bytes
     assert np.count_nonzero(shown.sum(-1) == shown.max(-1)) == shown.shape[0] * shown.shape[1]
     ex.update(pattern="BGGR")
     np.testing.assert_array_equal(ex.values["mosaic"][0::2, 0::2], rgb[0::2, 0::2, 2])
@@ -737,7 +737,39 @@ def test_bayer_malvar_beats_bilinear_and_zoom_crops():
     for z in (2, 4):
         shown = np.asarray(ex.update(zoom=z).artists["reconstruction"].get_array())
         assert shown.shape[:2] == (H // z, W // z)
-        np.testing.assert_allclose(shown, np.clip(ex.values["reconstruction"][ex.values["crop"]], 0, 1))
+        # The bytes matplotlib makes of a float RGB image in [0, 1]: times 255, truncated.
+        expected = (np.clip(ex.values["reconstruction"][ex.values["crop"]], 0, 1) * 255).astype(np.uint8)
+        np.testing.assert_array_equal(shown[..., :3], expected)
+        assert (shown[..., 3] == 255).all()
+
+
+def test_bayer_images_handed_over_as_bytes_draw_as_matplotlib_scales_them():
+    """The explorer gives imshow RGBA bytes: the figure is the one matplotlib draws from the float images."""
+    ex = BayerExplorer(pattern="GRBG", zoom=2)
+    shown = np.asarray(ex.draw().canvas.buffer_rgba()).copy()
+    crop = ex.values["crop"]
+    floats = {
+        "mosaic": ex.values["mosaic_rgb"][crop],
+        "reconstruction": ex.values["reconstruction"][crop],
+        "error": 4 * ex.values["error"][crop],
+    }
+    for name, data in floats.items():
+        assert np.asarray(ex.artists[name].get_array()).dtype == np.uint8
+        ex.artists[name].set_data(np.clip(data, 0, 1))  # matplotlib's own scaling, done while drawing
+    redrawn = np.asarray(ex.draw().canvas.buffer_rgba())
+    assert (redrawn != 255).any(axis=-1).mean() > 0.05  # something is drawn
+    np.testing.assert_array_equal(shown, redrawn)
+
+
+def test_image_bytes_checks_its_input():
+    from camcourse.widgets._base import _image_bytes
+
+    with pytest.raises(ValueError, match=r"image must be an \(H, W, 3\) RGB array"):
+        _image_bytes(np.zeros((4, 5)))
+    rgb = np.full((2, 2, 3), 0.5)
+    rgb[0, 0, 1] = np.nan
+    out = _image_bytes(rgb)
+    assert out[0, 0].tolist() == [0, 0, 0, 0] and out[1, 1].tolist() == [127, 127, 127, 255]
 
 
 def test_failed_computation_leaves_the_explorer_unchanged(monkeypatch):

@@ -277,6 +277,27 @@ class _LiveFrame:
         return None
 
 
+def _image_bytes(image):
+    """An (H, W, 3) float RGB image in [0, 1] as the (H, W, 4) uint8 RGBA bytes ``imshow`` makes of it.
+
+    Scaled as matplotlib scales it (times 255, truncated; a NaN pixel
+    transparent black). Handing ``imshow`` the bytes skips the float checks
+    and scaling it repeats on every draw after ``set_data``, most of an
+    image's drawing time (the Bayer explorer's three images: 14-23 -> 7 ms);
+    the picture is the same pixel for pixel (tests/test_widgets.py).
+    """
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"image must be an (H, W, 3) RGB array, got shape {image.shape}")
+    out = np.empty(image.shape[:2] + (4,), np.uint8)
+    out[..., :3] = image * 255  # float to uint8 truncates, as astype does
+    out[..., 3] = 255
+    bad = np.isnan(image).any(axis=-1)
+    if bad.any():
+        out[bad] = 0
+    return out
+
+
 def _set_span(patch, x0, x1):
     """Move an axvspan (a Rectangle in matplotlib >= 3.9, a Polygon before) to [x0, x1]."""
     if hasattr(patch, "set_width") and hasattr(patch, "set_x"):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import color, scenes
-from ._base import Explorer, _choice, _integer
+from ._base import Explorer, _choice, _image_bytes, _integer
 
 
 class BayerExplorer(Explorer):
@@ -96,9 +96,9 @@ class BayerExplorer(Explorer):
     def _render(self):
         p, v, a = self.params, self.values, self.artists
         crop = v["crop"]
-        a["mosaic"].set_data(np.clip(v["mosaic_rgb"][crop], 0, 1))
-        a["reconstruction"].set_data(np.clip(v["reconstruction"][crop], 0, 1))
-        a["error"].set_data(np.clip(4 * v["error"][crop], 0, 1))
+        a["mosaic"].set_data(_image_bytes(np.clip(v["mosaic_rgb"][crop], 0, 1)))
+        a["reconstruction"].set_data(_image_bytes(np.clip(v["reconstruction"][crop], 0, 1)))
+        a["error"].set_data(_image_bytes(np.clip(4 * v["error"][crop], 0, 1)))
         h, w = v["mosaic"][crop].shape
         H, W = v["mosaic"].shape
         half = 0.5 * min(W / w, H / h) * np.array([w, h])  # square pixels, centred in the frame
