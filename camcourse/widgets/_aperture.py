@@ -77,6 +77,7 @@ class ApertureExplorer(Explorer):
     """
 
     figsize = (10.0, 4.4)
+    dpi = 85  # 850 x 374 pixels, cropped to about 840 across (Explorer.dpi): as big as the page shows it
 
     _defaults = {
         "f_number": 4.0,

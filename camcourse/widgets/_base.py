@@ -65,7 +65,7 @@ def ipympl_active() -> bool:
     return "ipympl" in backend or backend == "widget"
 
 
-def _new_figure(figsize):
+def _new_figure(figsize, dpi=_DPI):
     """The figure of an explorer: a pyplot figure under ipympl, else a free Agg figure."""
     if ipympl_active():
         import matplotlib.pyplot as plt
@@ -73,7 +73,7 @@ def _new_figure(figsize):
         # ioff: the canvas widget goes into the explorer's layout; without it
         # ipympl would also show the figure on its own at the end of the cell.
         with plt.ioff():
-            fig = plt.figure(figsize=figsize, dpi=_DPI)
+            fig = plt.figure(figsize=figsize, dpi=dpi)
         canvas = fig.canvas
         for attr, value in (("header_visible", False), ("resizable", False)):
             if hasattr(canvas, attr):
@@ -81,7 +81,7 @@ def _new_figure(figsize):
         if hasattr(canvas, "get_diff_image"):
             canvas.get_diff_image = lambda: _ipympl_diff_image(canvas)
         return fig
-    fig = Figure(figsize=figsize, dpi=_DPI)
+    fig = Figure(figsize=figsize, dpi=dpi)
     FigureCanvasAgg(fig)
     return fig
 
@@ -386,6 +386,10 @@ class Explorer:
     """
 
     figsize = FIGSIZE
+    # Pixels per inch of the figure: at most about 840 pixels across, the width
+    # JupyterLab gives an output at its usual size, so that the page shows the
+    # picture as it is sent rather than resampled (and it is not drawn larger).
+    dpi = _DPI
     _defaults: dict = {}
     _checks: dict = {}
     _readouts_beside = False  # readouts to the right of the picture (else above it)
@@ -404,7 +408,7 @@ class Explorer:
         self._pending = {}  # control -> latest value, not drawn yet
         self._busy = False
         self.updates_drawn = 0  # live pictures made (each coalesced batch of control moves makes one)
-        self.fig = _new_figure(self.figsize)
+        self.fig = _new_figure(self.figsize, self.dpi)
         self._build()
         # Figure texts among the artists (the numeric readouts): the live view
         # shows them as HTML beside the picture, matplotlib draws them only in
