@@ -780,3 +780,83 @@ def test_second_opinion_still_refuses_a_wrong_corner_on_the_outer_ring():
         assert where in {tuple(b) for b in bad}
         # (Its neighbours, which predicted from it, may be refused as well: the board is.)
         assert where in {tuple(b) for b in _second_opinion(X, bad)}, (where, by)
+
+
+# --- detector engineer's block: the blocked ring tests and the buffered front end ----------
+
+
+def _ring_reference(smooth, xi, radius):
+    """The ring scores straight from their definition, sampled by scipy's map_coordinates (order 1)."""
+    from scipy import ndimage
+
+    k = 32
+    ang = 2 * np.pi * np.arange(k) / k
+    radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))
+    ring = xi[:, None, :] + radius[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    img = smooth.astype(float)
+
+    def at(p):
+        return ndimage.map_coordinates(img, [p[..., 1].ravel(), p[..., 0].ravel()], order=1, mode="nearest").reshape(
+            p.shape[:-1]
+        )
+
+    v = at(ring)
+    opposite = np.roll(v, k // 2, axis=1)
+    mean = v.mean(axis=1)
+    even = 0.5 * (v + opposite) - mean[:, None]
+    odd = 0.5 * (v - opposite)
+    contrast = np.sqrt((even**2).mean(axis=1))
+    odd_ratio = np.sqrt((odd**2).mean(axis=1)) / contrast
+    centre = np.abs(at(xi) - mean) / contrast
+    return odd_ratio, contrast, (v < mean[:, None]).mean(axis=1), centre
+
+
+@pytest.mark.parametrize("per_point_radius", [False, True])
+def test_blocked_ring_scores_are_the_direct_ones(per_point_radius):
+    # More points than one block holds (and some near the border, where samples are clamped),
+    # so that every block boundary and the clamping are exercised.
+    from scipy import ndimage
+
+    from camcourse.features.candidates import _BLOCK_SAMPLES, _best_ring_scores, _ring_scores
+
+    rng = np.random.default_rng(11)
+    smooth = ndimage.gaussian_filter(rng.random((60, 90)), 1.5).astype(np.float32)
+    n = 3 * _BLOCK_SAMPLES // 32 + 5
+    xi = np.column_stack([rng.uniform(0, 89, n), rng.uniform(0, 59, n)])
+    radius = rng.uniform(2.5, 5.0, n) if per_point_radius else 3.5
+    got = _ring_scores(smooth, xi, radius)
+    want = _ring_reference(smooth, xi, radius)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=2e-4, atol=2e-5)
+    # The best of the nine shifted rings: the shift of least odd ratio, by brute force.
+    (odd, contrast, _, _), pts = _best_ring_scores(smooth, xi, radius)
+    d = np.array([-0.5, 0.0, 0.5])
+    shifts = np.stack(np.meshgrid(d, d), -1).reshape(-1, 2)
+    each = np.stack([_ring_reference(smooth, xi + s, radius)[0] for s in shifts], axis=1)
+    chosen = np.argmin(np.linalg.norm(pts[:, None, :] - (xi[:, None, :] + shifts), axis=-1), axis=1)
+    assert np.array_equal(pts, xi + shifts[chosen])
+    # The chosen shift is the least odd (up to float32 ties), and its scores are that ring's.
+    assert np.all(each[np.arange(n), chosen] <= each.min(axis=1) + 1e-4)
+    np.testing.assert_allclose(odd, each[np.arange(n), chosen], rtol=2e-4, atol=2e-5)
+    np.testing.assert_allclose(contrast, _ring_reference(smooth, pts, radius)[1], rtol=2e-4, atol=2e-5)
+
+
+def test_saddles_are_the_central_difference_hessian():
+    from scipy import ndimage
+
+    from camcourse.features.candidates import _saddles
+
+    rng = np.random.default_rng(12)
+    smooth = ndimage.gaussian_filter(rng.random((40, 55)), 1.5).astype(np.float32)
+    img = smooth.astype(float)
+    Hrr = ndimage.correlate1d(img, [1.0, -2.0, 1.0], axis=0)
+    Hcc = ndimage.correlate1d(img, [1.0, -2.0, 1.0], axis=1)
+    Hrc = ndimage.correlate1d(ndimage.correlate1d(img, [-0.5, 0.0, 0.5], axis=0), [-0.5, 0.0, 0.5], axis=1)
+    want = np.maximum(Hrc * Hrc - Hrr * Hcc, 0)
+    got = _saddles(smooth)
+    assert got.shape == smooth.shape
+    np.testing.assert_allclose(
+        got[1:-1, 1:-1], want[1:-1, 1:-1], rtol=1e-4, atol=1e-6 * want.max()
+    )  # float32 cancellation
+    # No saddle is claimed on the border, where a difference has no two neighbours.
+    assert not got[[0, -1]].any() and not got[:, [0, -1]].any()

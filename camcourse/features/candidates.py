@@ -12,7 +12,7 @@ from scipy import ndimage
 from skimage.feature import hessian_matrix
 
 from .._validate import as_positive_scalar
-from ._image import _as_image, _bilinear, _block_mean
+from ._image import _as_image, _block_mean
 
 __all__ = ["saddle_response"]
 
@@ -100,6 +100,16 @@ def saddle_response(image, sigma=1.5):
     return np.maximum(Hrc * Hrc - Hrr * Hcc, 0.0)
 
 
+_UNIT = np.stack(
+    [
+        np.cos(2 * np.pi * np.arange(_RING_SAMPLES) / _RING_SAMPLES),
+        np.sin(2 * np.pi * np.arange(_RING_SAMPLES) / _RING_SAMPLES),
+    ],
+    axis=-1,
+)  # (K, 2) directions of the ring samples
+_SHIFTS = np.stack(np.meshgrid(*[RING_SHIFT * np.array([-1.0, 0.0, 1.0])] * 2), -1).reshape(-1, 2)  # (9, 2)
+
+
 def _ring_scores(smooth, xi, radius=RING_RADIUS):
     """Point symmetry, contrast and balance of the intensity on a ring around each point.
 
@@ -109,21 +119,19 @@ def _ring_scores(smooth, xi, radius=RING_RADIUS):
     and how far the centre value is from the ring mean, in units of contrast.
     ``xi`` is ``(N, 2)``; ``radius`` a scalar or ``(N,)``.
     """
-    ang = 2 * np.pi * np.arange(_RING_SAMPLES) / _RING_SAMPLES
-    radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))
-    ring = xi[:, None, :] + radius[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-    v = _bilinear(smooth, ring)
-    opposite = np.roll(v, _RING_SAMPLES // 2, axis=1)
-    mean = v.mean(axis=1, keepdims=True)
-    even = 0.5 * (v + opposite) - mean
-    odd = 0.5 * (v - opposite)
-    contrast = np.sqrt((even**2).mean(axis=1))
-    odd_rms = np.sqrt((odd**2).mean(axis=1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        odd_ratio = np.where(contrast > 0, odd_rms / contrast, np.inf)
-        centre = np.abs(_bilinear(smooth, xi) - mean[:, 0]) / contrast
-    balance = (v < mean).mean(axis=1)
-    return odd_ratio, contrast, balance, centre
+    xi = np.asarray(xi, float)
+    radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))[:, None]
+    out = np.empty((4, len(xi)))
+    for sl in _blocks(len(xi), _RING_SAMPLES):
+        x, rad = xi[sl], radius[sl]
+        v = _ring_samples(smooth, x[:, :1] + rad * _UNIT[:, 0], x[:, 1:] + rad * _UNIT[:, 1])
+        mean, contrast, odd_rms = _symmetry(v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[0, sl] = np.where(contrast > 0, odd_rms / contrast, np.inf)
+            out[3, sl] = np.abs(_ring_samples(smooth, x[:, 0], x[:, 1]) - mean) / contrast
+        out[1, sl] = contrast
+        out[2, sl] = (v < mean[:, None]).mean(axis=1)
+    return tuple(out)
 
 
 def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
@@ -131,14 +139,81 @@ def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
 
     Returns the scores and the shifted points.
     """
-    d = RING_SHIFT * np.array([-1.0, 0.0, 1.0])
-    shifts = np.stack(np.meshgrid(d, d), -1).reshape(-1, 2)  # (9, 2)
-    pts = (xi[:, None, :] + shifts[None]).reshape(-1, 2)
-    radius = np.repeat(np.broadcast_to(np.asarray(radius, float), (len(xi),)), len(shifts))
-    scores = [a.reshape(len(xi), len(shifts)) for a in _ring_scores(smooth, pts, radius)]
-    best = np.argmin(scores[0], axis=1)
-    pick = np.arange(len(xi))
-    return tuple(a[pick, best] for a in scores), pts.reshape(len(xi), -1, 2)[pick, best]
+    xi = np.asarray(xi, float)
+    radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))
+    best = np.zeros(len(xi), np.intp)
+    for sl in _blocks(len(xi), len(_SHIFTS) * _RING_SAMPLES):
+        x, rad = xi[sl], radius[sl, None]
+        # (n, 9, K): the ring around each point, moved by each shift.
+        c = (x[:, :1] + rad * _UNIT[:, 0])[:, None, :] + _SHIFTS[:, :1]
+        r = (x[:, 1:] + rad * _UNIT[:, 1])[:, None, :] + _SHIFTS[:, 1:]
+        _, contrast, odd_rms = _symmetry(_ring_samples(smooth, c, r))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            best[sl] = np.argmin(np.where(contrast > 0, odd_rms / contrast, np.inf), axis=1)
+    pts = xi + _SHIFTS[best]
+    return _ring_scores(smooth, pts, radius), pts
+
+
+#: Ring samples per block of the ring tests. A level's candidates take some 10^5 samples;
+#: as one set of arrays, each temporary is a fresh mapping of the allocator, whose page
+#: faults cost more than the arithmetic. Blocks of about this many samples keep every
+#: temporary small enough to be recycled (and to stay in cache).
+_BLOCK_SAMPLES = 8192
+
+
+def _blocks(n, per_point):
+    """Slices of ``range(n)`` of about ``_BLOCK_SAMPLES / per_point`` points each."""
+    step = max(1, _BLOCK_SAMPLES // per_point)
+    return [slice(a, a + step) for a in range(0, n, step)]
+
+
+def _ring_samples(smooth, c, r):
+    """Bilinear samples of ``smooth`` at columns ``c`` and rows ``r`` (float arrays of one shape), clamped
+    at the border; in the precision of ``smooth``.
+
+    The ring tests' sampler: :func:`._image._bilinear` with the index arithmetic done once
+    and the four neighbours taken from shifted views of the flat image, which matters for
+    the 10^5 samples of a level's candidates.
+    """
+    H, W = smooth.shape
+    c = np.clip(c, 0, W - 1.000001)
+    r = np.clip(r, 0, H - 1.000001)
+    c0, r0 = c.astype(np.intp), r.astype(np.intp)  # truncation is the floor: both are >= 0
+    fc = np.subtract(c, c0, out=c).astype(smooth.dtype)
+    fr = np.subtract(r, r0, out=r).astype(smooth.dtype)
+    i = np.multiply(r0, W, out=r0)
+    i += c0
+    flat = smooth.ravel()
+    top, right = np.take(flat, i), np.take(flat[1:], i)
+    bottom, corner = np.take(flat[W:], i), np.take(flat[W + 1 :], i)
+    # top + fc (right - top), and the same below, then the blend of the two rows; in place.
+    right -= top
+    right *= fc
+    top += right
+    corner -= bottom
+    corner *= fc
+    bottom += corner
+    bottom -= top
+    bottom *= fr
+    top += bottom
+    return top
+
+
+def _symmetry(v):
+    """Ring mean, contrast (rms of the even part) and rms of the odd part of ring samples ``(..., K)``.
+
+    The even and odd parts pair each sample with its opposite, half a ring on: each
+    pair is counted once (both halves of the ring give the same squares).
+    """
+    h = v.shape[-1] // 2
+    s = v[..., :h] + v[..., h:]  # twice the even part plus twice the mean
+    d = v[..., :h] - v[..., h:]  # twice the odd part
+    mean = 0.5 * s.mean(axis=-1)
+    s *= 0.5
+    s -= mean[..., None]
+    contrast = np.sqrt(np.einsum("...k,...k->...", s, s) / h)
+    odd_rms = 0.5 * np.sqrt(np.einsum("...k,...k->...", d, d) / h)
+    return mean, contrast, odd_rms
 
 
 def _normalise(level, sigma=SMOOTH_SIGMA):
