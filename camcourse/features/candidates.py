@@ -271,14 +271,35 @@ def _upsample_linear(a, n, b, axis):
 
 
 def _saddles(smooth):
-    """``max(0, -det H)`` of an already smoothed image, with central differences (cheap, and enough here)."""
-    Hrr = np.zeros_like(smooth)
-    Hcc = np.zeros_like(smooth)
-    Hrc = np.zeros_like(smooth)
-    Hrr[1:-1] = smooth[2:] - 2 * smooth[1:-1] + smooth[:-2]
-    Hcc[:, 1:-1] = smooth[:, 2:] - 2 * smooth[:, 1:-1] + smooth[:, :-2]
-    Hrc[1:-1, 1:-1] = 0.25 * (smooth[2:, 2:] - smooth[2:, :-2] - smooth[:-2, 2:] + smooth[:-2, :-2])
-    return np.maximum(Hrc * Hrc - Hrr * Hcc, 0.0)
+    """``max(0, -det H)`` of an already smoothed image, with central differences (cheap, and enough here).
+
+    Written into two full-size buffers (the response and one for the products), the
+    operations in the order of the plain expressions ``Hrc * Hrc - Hrr * Hcc``: fresh
+    full-size temporaries cost more in page faults than the arithmetic.
+    """
+    s = smooth
+    A = np.empty_like(s)  # Hrr, then Hrr * Hcc
+    B = np.empty_like(s)  # Hcc, then Hrc and the response
+    # Hrr = s[2:] - 2 s[1:-1] + s[:-2], zero on the first and last rows.
+    np.multiply(s[1:-1], -2, out=A[1:-1])
+    A[1:-1] += s[2:]
+    A[1:-1] += s[:-2]
+    A[0], A[-1] = 0, 0
+    np.multiply(s[:, 1:-1], -2, out=B[:, 1:-1])
+    B[:, 1:-1] += s[:, 2:]
+    B[:, 1:-1] += s[:, :-2]
+    B[:, 0], B[:, -1] = 0, 0
+    A *= B
+    # Hrc, zero on the border.
+    inner = B[1:-1, 1:-1]
+    np.subtract(s[2:, 2:], s[2:, :-2], out=inner)
+    inner -= s[:-2, 2:]
+    inner += s[:-2, :-2]
+    inner *= 0.25
+    B[0], B[-1], B[:, 0], B[:, -1] = 0, 0, 0, 0
+    B *= B
+    B -= A
+    return np.maximum(B, 0.0, out=B)
 
 
 def _max_filter(R, r):
