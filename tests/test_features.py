@@ -860,3 +860,28 @@ def test_saddles_are_the_central_difference_hessian():
     )  # float32 cancellation
     # No saddle is claimed on the border, where a difference has no two neighbours.
     assert not got[[0, -1]].any() and not got[:, [0, -1]].any()
+
+
+@pytest.mark.parametrize("shape", [(61, 83), (60, 84), (59, 90)])
+def test_wide_blur_parts_against_numpy_padding_and_interpolation(shape):
+    # Partial blocks only along some sides: the edge strips against a padded copy, the
+    # chunked upsampling against numpy's own linear interpolation.
+    from camcourse.features._image import _block_mean
+    from camcourse.features.candidates import _CHUNK, _block_mean_edge, _upsample_linear, _wide_blur
+
+    rng = np.random.default_rng(13)
+    img = rng.random(shape).astype(np.float32)
+    H, W = shape
+    for b in (1, 3, 4):
+        padded = np.pad(img, ((0, -H % b), (0, -W % b)), mode="edge")
+        assert np.array_equal(_block_mean_edge(img, b), _block_mean(padded, b))
+    small = rng.random((7, 9))
+    b = 4
+    for axis, n in ((0, 30), (1, 37)):
+        centres = np.arange(small.shape[axis]) * b + 0.5 * (b - 1)
+        want = np.apply_along_axis(lambda v: np.interp(np.arange(n), centres, v), axis, small)
+        np.testing.assert_allclose(_upsample_linear(small, n, b, axis), want, atol=1e-12)
+    # More rows than one chunk, written into the input's own buffer.
+    tall = rng.random((_CHUNK // 50 * 3 + 7, 50)).astype(np.float32)
+    want = _wide_blur(tall, 12.0)
+    assert np.array_equal(_wide_blur(tall, 12.0, out=tall), want)

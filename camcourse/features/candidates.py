@@ -222,52 +222,86 @@ def _normalise(level, sigma=SMOOTH_SIGMA):
     Returns a float32 array of the level's shape.
     """
     s = max(NORMALISE_MIN_SIGMA, NORMALISE_FRACTION * max(level.shape))
-    # Single precision is plenty here and halves the traffic; the copy is worked on in
-    # place (fresh full-size temporaries cost page faults as well as passes).
+    # Single precision is plenty here and halves the traffic. Two full-size buffers are
+    # worked on in place throughout: fresh full-size temporaries cost page faults as well
+    # as passes.
     dev = level.astype(np.float32)
-    dev -= _wide_blur(dev, s)
-    spread = _wide_blur(dev * dev, s)
+    work = _wide_blur(dev, s)
+    dev -= work
+    spread = _wide_blur(np.multiply(dev, dev, out=work), s, out=work)
     np.sqrt(np.maximum(spread, 0, out=spread), out=spread)
     np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], SPREAD_PERCENTILE) + 1e-12, out=spread)
-    # Kept in single precision: the saddle response and the ring tests need no more, and
-    # every full-size pass over the level costs half as much.
-    return ndimage.gaussian_filter(np.divide(dev, spread, out=dev), sigma, mode="nearest", truncate=3.0)
+    # Kept in single precision: the saddle response and the ring tests need no more.
+    return ndimage.gaussian_filter(np.divide(dev, spread, out=dev), sigma, mode="nearest", truncate=3.0, output=work)
 
 
-def _wide_blur(img, s):
+def _wide_blur(img, s, out=None):
     """A Gaussian blur of large ``s``, computed on a block mean of step ``s / 4`` and interpolated back.
 
     Local statistics over several cells need no pixel accuracy, and this is an
-    order of magnitude cheaper than the full-resolution filter.
+    order of magnitude cheaper than the full-resolution filter. ``out`` (of
+    ``img``'s shape and type) may be ``img`` itself: it is read only at the start.
     """
     b = max(1, int(s // 4))
     H, W = img.shape
-    small = _block_mean(np.pad(img, ((0, -H % b), (0, -W % b)), mode="edge"), b)
-    small = ndimage.gaussian_filter(small, s / b, mode="nearest", truncate=3.0)
+    small = ndimage.gaussian_filter(_block_mean_edge(img, b), s / b, mode="nearest", truncate=3.0)
     # Columns first, on the small array: gathers along the last axis are the slow ones.
-    return _upsample_linear(_upsample_linear(small, W, b, 1), H, b, 0)
+    return _upsample_linear(_upsample_linear(small, W, b, 1), H, b, 0, out)
 
 
-def _upsample_linear(a, n, b, axis):
+def _block_mean_edge(img, b):
+    """:func:`._image._block_mean` of ``img`` padded with its edge values to whole blocks.
+
+    Only the strips of partial blocks are padded (a padded copy of the whole level
+    would cost a full pass and its page faults); the sums are those of the padded image.
+    """
+    H, W = img.shape
+    if H % b == 0 and W % b == 0:
+        return _block_mean(img, b)
+    out = np.empty((-(-H // b), -(-W // b)), img.dtype)
+    H0, W0 = H - H % b, W - W % b
+    pad = ((0, -H % b), (0, -W % b))
+    out[: H0 // b, : W0 // b] = _block_mean(img, b)
+    if W % b:
+        out[:, -1:] = _block_mean(np.pad(img[:, W0:], pad, mode="edge"), b)
+    if H % b:
+        out[-1:, :] = _block_mean(np.pad(img[H0:, :], pad, mode="edge"), b)
+    return out
+
+
+#: Elements per chunk of the linear upsampling: each chunk's temporaries stay small
+#: enough for the allocator to recycle.
+_CHUNK = 16384
+
+
+def _upsample_linear(a, n, b, axis, out=None):
     """Linear interpolation of ``a`` along ``axis`` from block centres of step ``b`` to ``n`` pixels.
 
-    Written as two gathers and a blend (not a matrix product, which hands a
-    640 x 480 level to multithreaded BLAS and then waits for it on a busy machine).
+    ``lo + fx (hi - lo)`` with ``hi - lo`` taken from the differences of ``a``, written
+    into ``out`` a chunk of rows at a time (not a matrix product, which hands a 640 x 480
+    level to multithreaded BLAS and then waits for it on a busy machine).
     """
     m = a.shape[axis]
     x = np.clip((np.arange(n) - 0.5 * (b - 1)) / b, 0, m - 1)
     x0 = np.minimum(np.floor(x).astype(np.intp), max(m - 2, 0))
-    x1 = np.minimum(x0 + 1, m - 1)
     fx = (x - x0).astype(a.dtype)
-    shape = [1, 1]
+    shape = list(a.shape)
     shape[axis] = n
-    fx = fx.reshape(shape)
-    lo, hi = np.take(a, x0, axis=axis), np.take(a, x1, axis=axis)
-    # lo + fx (hi - lo), in place: two full-size arrays instead of four.
-    np.subtract(hi, lo, out=hi)
-    hi *= fx
-    hi += lo
-    return hi
+    out = np.empty(shape, a.dtype) if out is None else out
+    if m == 1:
+        out[...] = a
+        return out
+    d = np.diff(a, axis=axis)  # a[x0 + 1] - a[x0] for every x0 <= m - 2
+    rows = max(1, _CHUNK // out.shape[1])
+    for r in range(0, out.shape[0], rows):
+        sl = slice(r, r + rows)
+        if axis == 0:
+            np.multiply(d[x0[sl]], fx[sl, None], out=out[sl])
+            out[sl] += a[x0[sl]]
+        else:
+            np.multiply(d[sl][:, x0], fx, out=out[sl])
+            out[sl] += a[sl][:, x0]
+    return out
 
 
 def _saddles(smooth):
