@@ -48,8 +48,7 @@ def _edge_ok(smooth, a, b, amp):
     v = b - a
     n = np.stack([-v[..., 1], v[..., 0]], axis=-1)
     m = 0.5 * (a + b)
-    s1 = _bilinear(smooth, m + EDGE_OFFSET * n)
-    s2 = _bilinear(smooth, m - EDGE_OFFSET * n)
+    s1, s2 = _bilinear(smooth, np.stack([m + EDGE_OFFSET * n, m - EDGE_OFFSET * n]))  # one call for both sides
     return np.abs(s1 - s2) > EDGE_FRACTION * amp
 
 
@@ -157,8 +156,12 @@ def _fit_homographies(U, X, w):
     r1 = np.stack([u, v, one, zero, zero, zero, -x * u, -x * v, -x], -1)
     r2 = np.stack([zero, zero, zero, u, v, one, -y * u, -y * v, -y], -1)
     A = np.concatenate([r1, r2], axis=1) * np.concatenate([w, w], axis=1)[..., None]
-    _, _, Vt = np.linalg.svd(A, full_matrices=False)
-    return Vt[:, -1].reshape(N, 3, 3)
+    # The least-squares solution is the eigenvector of A^T A with the smallest eigenvalue:
+    # a 9 x 9 symmetric problem per fit is about half the work of the SVD of the 2K x 9 A.
+    # The coordinates come normalised (about unit size), so squaring A's condition costs
+    # nothing measurable.
+    _, V = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
+    return V[..., 0].reshape(N, 3, 3)
 
 
 def _neighbour_predictions(X, valid, targets, radius=CHECK_RADIUS):
@@ -203,18 +206,25 @@ def _local_spacing(X, valid, targets, radius):
     cnt[:, :-1] += vc
     sums[:-1] += np.where(vr, dr, 0)
     cnt[:-1] += vr
-    k = 2 * radius + 1
-    cs, cc = (np.pad(a, radius) for a in (sums, cnt))
-    S = _window_counts_float(cs, k)
-    C = _window_counts_float(cc, k)
+    S, C = _box_sums(np.stack([sums, cnt]), radius)
     s = S[targets[:, 0], targets[:, 1]]
     c = C[targets[:, 0], targets[:, 1]]
     return np.where(c > 0, s / np.maximum(c, 1), 0.0)
 
 
-def _window_counts_float(a, k):
-    c = np.pad(np.cumsum(np.cumsum(a, 0), 1), ((1, 0), (1, 0)))
-    return c[k:, k:] - c[:-k, k:] - c[k:, :-k] + c[:-k, :-k]
+def _box_sums(a, r):
+    """Sums of ``a : (..., ni, nj)`` over the ``(2 r + 1)``-square around each node (zeros beyond), same shape.
+
+    Summed-area tables of the zero-padded array, built in one buffer (no ``np.pad``:
+    its set-up costs more than the sums on a lattice-sized array).
+    """
+    *lead, ni, nj = a.shape
+    k = 2 * r + 1
+    c = np.zeros((*lead, ni + k, nj + k))
+    c[..., r + 1 : r + 1 + ni, r + 1 : r + 1 + nj] = a
+    np.cumsum(c, axis=-2, out=c)
+    np.cumsum(c, axis=-1, out=c)
+    return c[..., k:, k:] - c[..., :-k, k:] - c[..., k:, :-k] + c[..., :-k, :-k]
 
 
 def _inconsistent(X, valid):
