@@ -263,7 +263,7 @@ COUNT_WIDGETS = """() => {
 # Timestamps (performance.now(), ms) of the user's input and of every new picture
 # in each cell's output area: an <img> that arrived (MutationObserver) and has
 # been decoded, up to the next animation frame (the one that paints it), or an
-# ipympl canvas that was drawn into. A picture replaced before it decoded never
+# ipympl canvas that was drawn into, up to the next frame too. A picture replaced before it decoded never
 # reached the screen and is not counted.
 INSTALL_PROBES = """() => {
   const L = window.__lat = {keys: [], moves: [], pics: []};
@@ -318,7 +318,11 @@ INSTALL_PROBES = """() => {
   CanvasRenderingContext2D.prototype.drawImage = function (...args) {
     const r = draw.apply(this, args);
     const cell = cellOf(this.canvas);
-    if (cell >= 0) { const t = performance.now(); L.pics.push({cell, t, tm: t, src: null}); }
+    // Drawn into the canvas now, on the screen with the next frame (as an <img> above).
+    if (cell >= 0) {
+      const tm = performance.now();
+      requestAnimationFrame(() => L.pics.push({cell, t: performance.now(), tm, src: null}));
+    }
     return r;
   };
   return areas.length;
