@@ -663,14 +663,14 @@ def test_max_filter_is_scipys_maximum_filter():
         assert np.array_equal(_max_filter(R, r), ndimage.maximum_filter(R, 2 * r + 1, mode="constant"))
 
 
-@pytest.mark.parametrize("stride", [1, 2, 3])
+@pytest.mark.parametrize("strides", [[1], [2], [3], [1, 2, 1]])  # [1, 2, 1]: mixed strides in one batch
 @pytest.mark.parametrize("apart", [False, True])  # corners close together (one shared crop) or not
-def test_window_gradients_are_the_cubic_spline_of_map_coordinates(stride, apart):
+def test_window_gradients_are_the_cubic_spline_of_map_coordinates(strides, apart):
     from scipy import ndimage
 
     from camcourse.features.refinement import _spline_patches, _window_gradients
 
-    rng = np.random.default_rng(stride)
+    rng = np.random.default_rng(len(strides) + strides[0])
     img = rng.random((200, 210))
     q0 = (100 + 60 * apart * np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]])) + rng.uniform(-4, 4, (4, 2))
     hmax, reach = 7, 7 + 24  # a wide margin: the crops' borders have no effect (their spline's is ~0.27^d)
@@ -678,18 +678,24 @@ def test_window_gradients_are_the_cubic_spline_of_map_coordinates(stride, apart)
     assert coef.shape[0] == (4 if apart else 1)
     q = q0 + rng.uniform(-2, 2, q0.shape)  # an iteration's centres, off the crops' centres
     idx = np.array([2, 0, 3])
-    gc, gr = _window_gradients(coef, crop[idx], q[idx] - base[idx], hmax // stride, stride)
+    stride = np.resize(strides, 3)
+    m = hmax // stride
+    gc, gr = _window_gradients(coef, crop[idx], q[idx] - base[idx], stride if len(strides) > 1 else strides[0], m)
+    L = 2 * m.max() + 1
+    assert gc.shape == gr.shape == (3, L * L)
     # scipy's own spline (prefilter and evaluation) of the central differences of the picture
     # smoothed as the crops are.
     smooth = ndimage.gaussian_filter(img, 1.0, mode="nearest", truncate=3.0)
-    off = stride * np.arange(-(hmax // stride), hmax // stride + 1)
-    oc, orow = np.meshgrid(off, off)
     g_row, g_col = np.gradient(smooth)
+    slots = np.arange(L) - m.max()
     for n, k in enumerate(idx):
-        p = q[k] + np.stack([oc.ravel(), orow.ravel()], -1)
+        sc, sr = (a.ravel() for a in np.meshgrid(slots, slots))
+        used = np.maximum(np.abs(sc), np.abs(sr)) <= m[n]  # a window's own 2 m + 1 slots, centred
+        p = q[k] + stride[n] * np.stack([sc[used], sr[used]], -1)
         for got, g in ((gc, g_col), (gr, g_row)):
             want = ndimage.map_coordinates(g, [p[:, 1], p[:, 0]], order=3, mode="nearest", prefilter=True)
-            np.testing.assert_allclose(got[n], want, atol=1e-6, rtol=0)  # float32 coefficients
+            np.testing.assert_allclose(got[n, used], want, atol=1e-6, rtol=0)  # float32 coefficients
+            assert not got[n, ~used].any()
 
 
 def _saddle_on_the_whole_picture(img, q, h, presmooth):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import ndimage
 from skimage.filters import gaussian
@@ -182,25 +184,6 @@ def _patch_bilinear(stack, xi):
     return top * (1 - fr) + bottom * fr
 
 
-def _cubic_weights(t):
-    """Cubic B-spline weights ``(n, 4)`` of the coefficients at ``-1, 0, 1, 2`` for fractional parts ``t``."""
-    t = t[:, None]
-    u = 1.0 - t
-    return np.concatenate([u**3, 3 * t**3 - 6 * t**2 + 4, 3 * u**3 - 6 * u**2 + 4, t**3], axis=1) / 6.0
-
-
-def _derivative_weights(wb):
-    """Weights ``(n, 6)`` on the coefficients at ``-2 .. 3`` that give the spline of the central difference.
-
-    With ``wb : (n, 4)`` the cubic weights of a sample, the cubic spline of the
-    central differences ``(c[j + 1] - c[j - 1]) / 2`` of the coefficients ``c`` at that
-    sample is ``sum_b wd[b] c[b]`` with ``wd[b] = (wb[b - 1] - wb[b + 1]) / 2``.
-    """
-    z = np.zeros((len(wb), 2))
-    padded = np.concatenate([z, wb, z], axis=1)  # coefficients at -3 .. 4
-    return 0.5 * (padded[:, :-2] - padded[:, 2:])
-
-
 def _spline_patches(img, q0, reach, presmooth):
     """``(base, coef, idx)``: cubic-spline coefficients of the smoothed picture around ``q0``.
 
@@ -226,56 +209,98 @@ def _spline_patches(img, q0, reach, presmooth):
     return base, coef, idx
 
 
-def _band(M, w, L, step, tap_step, offset):
-    """Writes ``w[k, t]`` into ``M[k]`` at its flat positions ``offset + l * step + t * tap_step``, ``l < L``.
+#: Cubic B-spline weights of the coefficients at -1, 0, 1, 2 as polynomials in the
+#: fractional part t: row a holds the coefficients of 1, t, t^2, t^3 (times 6).
+_CUBIC = np.array([[1.0, -3.0, 3.0, -1.0], [4.0, 0.0, -6.0, 3.0], [1.0, 3.0, 3.0, -3.0], [0.0, 0.0, 0.0, 1.0]]) / 6.0
+#: ... and those of the central difference of the coefficients, on the coefficients at
+#: -2 .. 3: the spline of ``(c[j + 1] - c[j - 1]) / 2`` weighs ``c[b]`` by ``(w[b - 1] - w[b + 1]) / 2``.
+_CUBIC_D = 0.5 * (np.pad(_CUBIC, ((2, 0), (0, 0))) - np.pad(_CUBIC, ((0, 2), (0, 0))))
 
-    The non-zeros of a banded matrix (sample ``l`` reads taps ``t``) as one strided copy
-    instead of a scatter. ``M[k]`` must be C-contiguous and the positions inside it.
+
+@functools.lru_cache(maxsize=64)
+def _band_polynomials(size, L, stride, m):
+    """Banded sampling matrices as polynomials in the window's fractional position, cached.
+
+    A window of ``2 m + 1`` samples, ``stride`` apart, centred in a block of ``size``
+    lines and in ``L`` sample slots: sample ``l`` reads lines ``J0 + stride l + (0 ..
+    5)`` with the derivative taps and the middle four of those with the plain ones.
+    ``cols[p]`` ``(size, 2 L)`` (derivative, then plain samples) and ``rows[p]`` ``(2,
+    L, size)`` (plain, then derivative) are the parts multiplying ``t^p``, so that the
+    matrices of a window at fractional part ``t`` are ``sum_p t^p cols[p]``: one matrix
+    product for a whole batch of windows.
     """
-    n, T = w.shape
-    assert offset + (L - 1) * step + (T - 1) * tap_step < M[0].size
-    origin = M[(slice(None),) + np.unravel_index(offset, M.shape[1:])]  # (n,) view at that position
-    view = np.lib.stride_tricks.as_strided(origin, (n, L, T), (M.strides[0], step * M.itemsize, tap_step * M.itemsize))
-    view[...] = w[:, None, :]
+    J0 = (size - (2 * stride * m + 6)) // 2
+    slot = (L - 1) // 2 - m + np.arange(2 * m + 1)  # the samples' slots
+    line = J0 + stride * np.arange(2 * m + 1)  # each sample's first line
+    cols = np.zeros((4, size, 2 * L))
+    rows = np.zeros((4, 2, L, size))
+    for t in range(6):
+        cols[:, line + t, slot] = _CUBIC_D[t][:, None]
+        rows[:, 1, slot, line + t] = _CUBIC_D[t][:, None]
+    for t in range(4):
+        cols[:, line + t + 1, L + slot] = _CUBIC[t][:, None]
+        rows[:, 0, slot, line + t + 1] = _CUBIC[t][:, None]
+    return cols.reshape(4, -1).astype(np.float32), rows.reshape(4, -1).astype(np.float32)
 
 
-def _window_gradients(coef, idx, q, m, stride=1):
+def _window_gradients(coef, idx, q, stride, m, L=None, size=None, blocks=None):
     """Gradient ``(d/dcol, d/drow)`` of crops ``idx`` at ``q + stride * (dc, dr)``, ``|dc|, |dr| <= m``.
 
     ``coef : (N, R, C)`` are the crops' spline coefficients (:func:`_spline_patches`),
-    ``q : (n, 2)`` the window centres ``(col, row)`` in crop coordinates. The gradient
-    is the cubic spline of the central differences of the smoothed crop, evaluated as
-    central differences of its coefficients (both are linear and shift-invariant, so
-    they commute): one spline per crop instead of one per gradient component. Every
-    sample of a window has the same fractional part, so the spline is a separable
-    filter of 4 taps (6 along the differentiated axis) on one integer block around the
-    window: two banded matrices per window, applied as two batched matrix products
-    (one for the columns of both components, one for the rows).
-    Returns ``(g_col, g_row)``, ``(n, L * L)`` each (``L = 2 m + 1``), rows outer and
-    columns inner as in ``np.meshgrid(off, off)`` raveled.
+    ``q : (n, 2)`` the window centres ``(col, row)`` in crop coordinates, ``stride, m``
+    one integer or one per window. The gradient is the cubic spline of the central
+    differences of the smoothed crop, evaluated as central differences of its
+    coefficients (both are linear and shift-invariant, so they commute): one spline per
+    crop instead of one per gradient component. Every sample of a window has the same
+    fractional part, so the spline is a separable filter of 4 taps (6 along the
+    differentiated axis) on one integer block around the window: two banded matrices
+    per window (:func:`_band_polynomials`), applied as batched matrix products.
+    Windows of different strides share one batch, each centred in ``L`` sample slots
+    (default: the largest ``2 m + 1``) and a block of ``size`` lines (default: the largest
+    ``2 stride m + 6``). Returns ``(g_col, g_row)``, ``(n, L * L)`` each, rows outer and
+    columns inner as in ``np.meshgrid(off, off)`` raveled; slots beyond a window's own
+    ``2 m + 1`` hold zeros.
     """
-    n, L = len(idx), 2 * m + 1
-    size = 2 * stride * m + 6  # taps -2 .. 3 beyond the outermost samples
+    n = len(idx)
+    if np.ndim(stride) == 0 and np.ndim(m) == 0:
+        groups = [(None, int(stride), int(m))]
+        L = 2 * int(m) + 1 if L is None else L
+        size = 2 * int(stride) * int(m) + 6 if size is None else size
+    else:
+        kinds = stride * 1024 + m
+        groups = [(np.flatnonzero(kinds == k), int(k // 1024), int(k % 1024)) for k in np.unique(kinds)]
+        L = int(2 * np.max(m) + 1) if L is None else L
+        size = int(np.max(2 * stride * m) + 6) if size is None else size
     i0 = np.floor(q).astype(np.intp)
-    wb = _cubic_weights((q - i0).ravel()).reshape(n, 2, 4)
-    wd = _derivative_weights(wb.reshape(2 * n, 4)).reshape(n, 2, 6)
-    lo = i0 - stride * m - 2
-    if lo.min(initial=0) < 0 or np.any(lo.max(axis=0, initial=0) + size > np.array(coef.shape[:0:-1])):
+    powers = (q - i0).T.astype(np.float32)[..., None] ** np.arange(4, dtype=np.float32)  # (2, n, 4)
+    # A window centred within ~1e-7 px of a pixel has powers (and weights) below float32's
+    # normal range, and subnormal numbers slow the matrix products a hundredfold: their
+    # share of the weights (< 1e-20) is dropped.
+    powers[powers < 1e-20] = 0.0
+    cols = np.empty((n, size * 2 * L), np.float32)
+    rows = np.empty((n, 2 * L * size), np.float32)
+    for k, st, mk in groups:
+        pc, pr = _band_polynomials(size, L, st, mk)
+        if k is None or len(groups) == 1:
+            np.matmul(powers[0], pc, out=cols)
+            np.matmul(powers[1], pr, out=rows)
+        else:
+            cols[k], rows[k] = powers[0, k] @ pc, powers[1, k] @ pr
+    lo = i0 - ((size - 6) // 2 + 2)
+    if lo.min() < 0 or lo[:, 0].max() + size > coef.shape[2] or lo[:, 1].max() + size > coef.shape[1]:
         raise ValueError("window outside its crop")  # a bug, not bad input: crops are sized for the windows
-    blocks = np.lib.stride_tricks.sliding_window_view(coef, (size, size), axis=(1, 2))
+    blocks = _blocks(coef, size) if blocks is None else blocks
     block = blocks[idx, lo[:, 1], lo[:, 0]]  # (n, size rows, size cols)
-    # Banded weights: sample l reads block lines stride * l + (0 .. 5) with the derivative
-    # taps, lines stride * l + (1 .. 4) with the plain ones.
-    cols = np.zeros((n, size, 2 * L), np.float32)  # [k, column, d/dcol samples | plain samples]
-    _band(cols, wd[:, 0], L, stride * 2 * L + 1, 2 * L, 0)
-    _band(cols, wb[:, 0], L, stride * 2 * L + 1, 2 * L, 2 * L + L)
-    by_col = block @ cols  # (n, rows, 2 L)
-    rows = np.zeros((n, 2, L, size), np.float32)  # [k, plain | derivative, sample, row]
-    _band(rows[:, 0], wb[:, 1], L, size + stride, 1, 1)
-    _band(rows[:, 1], wd[:, 1], L, size + stride, 1, 0)
+    by_col = block @ cols.reshape(n, size, 2 * L)  # (n, rows, [d/dcol | plain] x L)
+    rows = rows.reshape(n, 2, L, size)
     g_col = rows[:, 0] @ by_col[:, :, :L]
     g_row = rows[:, 1] @ by_col[:, :, L:]
     return g_col.reshape(n, -1).astype(float), g_row.reshape(n, -1).astype(float)
+
+
+def _blocks(coef, size):
+    """The view ``(N, R - size + 1, C - size + 1, size, size)`` of every ``size x size`` block of ``coef``."""
+    return np.lib.stride_tricks.sliding_window_view(coef, (size, size), axis=(1, 2))
 
 
 def _windows(spacing, lo=WINDOW_MIN, hi=WINDOW_MAX):
@@ -308,10 +333,8 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     Returns ``(xi, runaway)``.
     """
     q0 = np.asarray(q, float)
-    N = len(q0)
-    out, runaway = q0.copy(), np.zeros(N, bool)
-    if N == 0:
-        return out, runaway
+    if len(q0) == 0:
+        return q0.copy(), np.zeros(0, bool)
     h = np.asarray(h)
     # One set of crops for every corner, sized for the largest window and cap; the 6 taps
     # of the differentiated axis reach 3 pixels beyond a window's outermost sample.
@@ -322,43 +345,43 @@ def _refine_saddle(img, q, h, cap, presmooth=PRESMOOTH_SIGMA, dirs=None, height=
     # point); bilinear sampling costs about 0.01 px. Each crop is its own 2-D spline.
     # (The central differences' extra smoothing matters: the spline's own derivative moved
     # a border corner of right05.jpg by 2 px.)
-    strides = -(-h // WINDOW_SAMPLES)
-    for st in np.unique(strides):
-        # Each corner is sampled at its own window's stride (a small window near the frame
-        # must not be thinned out because a large one elsewhere is).
-        k = np.flatnonzero(strides == st)
-        out[k], runaway[k] = _iterate_saddle(
-            coef,
-            q0[k] - base[k],
-            crop[k],
-            h[k],
-            cap[k],
-            int(st),
-            None if dirs is None else dirs[k],
-            None if height is None else height[k],
-        )
-    return out + base, runaway
+    xi, runaway = _iterate_saddle(coef, q0 - base, crop, h, cap, dirs, height)
+    return xi + base, runaway
 
 
-def _iterate_saddle(coef, start, idx, h, cap, stride, dirs, height):
-    """The iteration of :func:`_refine_saddle` for corners sharing one stride, in crop coordinates."""
-    m = int(h.max()) // stride
-    off = stride * np.arange(-m, m + 1, dtype=float)
-    oc, orow = (a.ravel() for a in np.meshgrid(off, off))  # (K,) each
-    inside = np.maximum(np.abs(oc), np.abs(orow))[None] <= h[:, None]
-    w = np.exp(-(oc**2 + orow**2)[None] / (2 * (WEIGHT_FRACTION * h[:, None]) ** 2)) * inside
+def _iterate_saddle(coef, start, idx, h, cap, dirs, height):
+    """The iteration of :func:`_refine_saddle`, in crop coordinates.
+
+    Each corner is sampled at its own window's stride (a small window near the frame
+    must not be thinned out because a large one elsewhere is), all in one batch.
+    """
+    stride = -(-h // WINDOW_SAMPLES)
+    # The windows of one stride all have the sample grid of that stride's largest window.
+    m = np.zeros_like(h)
+    for st in np.unique(stride):
+        m[stride == st] = h[stride == st].max() // st
+    L, size = int(2 * m.max() + 1), int((2 * stride * m).max() + 6)
+    blocks = _blocks(coef, size)
+    uniform = stride.min() == stride.max()
+    slots = np.arange(L) - (L - 1) / 2
+    sc, sr = (a.ravel() for a in np.meshgrid(slots, slots))  # (K,) sample slots; offsets are stride * slots
+    oc, orow = stride[:, None] * sc, stride[:, None] * sr
+    inside = np.maximum(np.abs(oc), np.abs(orow)) <= h[:, None]
+    w = np.exp(-(oc**2 + orow**2) / (2 * (WEIGHT_FRACTION * h[:, None]) ** 2)) * inside
     q = start.copy()
     active = np.ones(len(q), bool)
     runaway = np.zeros(len(q), bool)
     for _ in range(MAX_ITERATIONS):
         a = np.flatnonzero(active)
-        gc, gr = _window_gradients(coef, idx[a], q[a], m, stride)
+        st, mm = (stride[0], m[0]) if uniform else (stride[a], m[a])
+        gc, gr = _window_gradients(coef, idx[a], q[a], st, mm, L, size, blocks)
         wi = w[a]
         if dirs is not None:
-            wi = wi * _edge_band(gc, gr, oc, orow, dirs[a], height[a])
-        move, ok = _solve_orthogonality(wi, gc, gr, oc, orow)
-        new = q[a] + move
-        far = np.linalg.norm(new - start[a], axis=1) > cap[a]
+            wi = wi * _edge_band(gc, gr, oc[a], orow[a], dirs[a], height[a])
+        # The offsets are stride * slots: solved on the slots, the move scales by the stride.
+        move, ok = _solve_orthogonality(wi, gc, gr, sc, sr)
+        move *= stride[a, None]
+        far = np.linalg.norm(q[a] + move - start[a], axis=1) > cap[a]
         runaway[a[far]] = True
         move[far] = 0.0
         q[a] += move
