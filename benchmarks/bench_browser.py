@@ -176,7 +176,7 @@ def measure_backend(playwright, backend: str, pythonpath=None, presses=PRESSES, 
                     raise RuntimeError(f"kernel errors: {errors}")
                 page.evaluate(browser_lab.INSTALL_PROBES)
                 where = browser_lab.kernel_run(page, "import camcourse.widgets as w; print(w.__file__)").strip()
-                print(f"  {backend}: the kernel runs {where}", flush=True)
+                print(f"  {backend}: the kernel runs {where}; load {os.getloadavg()[0]:.2f}", flush=True)
                 for cls, cell, dragged in cases():
                     handle = browser_lab.slider_handle(page, cell)
                     handle.scroll_into_view_if_needed()

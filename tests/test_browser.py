@@ -153,6 +153,12 @@ def test_drag_ends_on_the_picture_of_the_final_value(tmp_path, backend):
 
             handle.focus()
             assert browser_lab.press(page, 1, "ArrowRight") is not None, "a key press brought no new picture"
+            # The benchmark's split of a press: its messages are found, in order on one clock.
+            st = browser_lab.press_stages(page, 1, "ArrowLeft")
+            assert st is not None and "kernel" in st, f"the press's messages were not all matched: {st}"
+            assert st["sends"] >= 1 and st["echoes"] <= 1 and st["bytes"] > 1000, st
+            stages = ("key_to_send", "to_kernel", "kernel", "to_page", "to_dom", "to_paint")
+            assert min(st[k] for k in stages) > -2.0, f"stages out of order: {st}"
             result = browser_lab.drag(page, 1, -60)
             assert result["events"] >= 10, result
             assert result["pictures"] >= 1, f"no picture arrived during or after the drag: {result}"
