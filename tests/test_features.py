@@ -891,3 +891,19 @@ def test_wide_blur_parts_against_numpy_padding_and_interpolation(shape):
     tall = rng.random((_CHUNK // 50 * 3 + 7, 50)).astype(np.float32)
     want = _wide_blur(tall, 12.0)
     assert np.array_equal(_wide_blur(tall, 12.0, out=tall), want)
+
+
+@pytest.mark.parametrize("shape", [(3, 40), (70, 13), (1000, 90)])
+def test_level_smoothing_is_scipys_gaussian_filter(shape):
+    # The column pass is numpy's, by chunks of rows: few rows (fewer than the radius),
+    # and more rows than several chunks hold.
+    from scipy import ndimage
+
+    from camcourse.features.candidates import _gaussian
+
+    rng = np.random.default_rng(14)
+    img = rng.random(shape).astype(np.float32)
+    for sigma in (1.0, 1.5, 2.7):
+        want = ndimage.gaussian_filter(img, sigma, mode="nearest", truncate=3.0)
+        got = _gaussian(img.copy(), sigma, np.empty_like(img))
+        np.testing.assert_allclose(got, want, atol=1e-6)

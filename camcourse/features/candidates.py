@@ -232,7 +232,34 @@ def _normalise(level, sigma=SMOOTH_SIGMA):
     np.sqrt(np.maximum(spread, 0, out=spread), out=spread)
     np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], SPREAD_PERCENTILE) + 1e-12, out=spread)
     # Kept in single precision: the saddle response and the ring tests need no more.
-    return ndimage.gaussian_filter(np.divide(dev, spread, out=dev), sigma, mode="nearest", truncate=3.0, output=work)
+    return _gaussian(np.divide(dev, spread, out=dev), sigma, work)
+
+
+def _gaussian(img, sigma, work):
+    """``scipy.ndimage.gaussian_filter(img, sigma, mode="nearest", truncate=3.0)``, into ``img``; ``work`` is
+    a scratch buffer of the same shape and type.
+
+    scipy filters along the rows; along the columns its line-by-line loop is about
+    twice as slow, so that pass is numpy's, on chunks of rows that stay in cache (each
+    output row the weighted sum of its edge-clamped neighbours above and below).
+    """
+    r = int(3.0 * sigma + 0.5)  # scipy's radius for truncate=3.0
+    w = np.exp(-0.5 * (np.arange(r + 1) / sigma) ** 2)
+    w = (w / (2 * w.sum() - w[0])).astype(img.dtype)
+    ndimage.gaussian_filter1d(img, sigma, axis=1, mode="nearest", truncate=3.0, output=work)
+    H = img.shape[0]
+    rows = np.clip(np.arange(-r, H + r), 0, H - 1)
+    step = max(1, _CHUNK * 4 // img.shape[1])
+    for a in range(0, H, step):
+        n = min(step, H - a)
+        block = work[rows[a : a + n + 2 * r]]  # the chunk's rows and r more on each side
+        o = img[a : a + n]
+        np.multiply(block[r : r + n], w[0], out=o)
+        for k in range(1, r + 1):
+            pair = block[r - k : r - k + n] + block[r + k : r + k + n]
+            pair *= w[k]
+            o += pair
+    return img
 
 
 def _wide_blur(img, s, out=None):
