@@ -227,12 +227,26 @@ def _normalise(level, sigma=SMOOTH_SIGMA):
     # as passes.
     dev = level.astype(np.float32)
     work = _wide_blur(dev, s)
-    dev -= work
-    spread = _wide_blur(np.multiply(dev, dev, out=work), s, out=work)
-    np.sqrt(np.maximum(spread, 0, out=spread), out=spread)
-    np.maximum(spread, SPREAD_FLOOR * np.percentile(spread[::4, ::4], SPREAD_PERCENTILE) + 1e-12, out=spread)
+    # The elementwise steps a chunk of rows at a time, so that each chunk's several
+    # passes run in cache.
+    for c in _row_chunks(dev.shape):
+        dev[c] -= work[c]
+        np.multiply(dev[c], dev[c], out=work[c])
+    spread = _wide_blur(work, s, out=work)
+    floor = SPREAD_FLOOR * np.percentile(np.sqrt(np.maximum(spread[::4, ::4], 0)), SPREAD_PERCENTILE) + 1e-12
+    for c in _row_chunks(dev.shape):
+        sp = spread[c]
+        np.sqrt(np.maximum(sp, 0, out=sp), out=sp)
+        np.maximum(sp, floor, out=sp)
+        np.divide(dev[c], sp, out=dev[c])
     # Kept in single precision: the saddle response and the ring tests need no more.
-    return _gaussian(np.divide(dev, spread, out=dev), sigma, work)
+    return _gaussian(dev, sigma, work)
+
+
+def _row_chunks(shape):
+    """Slices of the rows of an image of ``shape``, about ``4 _CHUNK`` pixels each (a few hundred kB)."""
+    step = max(1, _CHUNK * 4 // shape[1])
+    return [slice(a, a + step) for a in range(0, shape[0], step)]
 
 
 def _gaussian(img, sigma, work):
@@ -249,11 +263,10 @@ def _gaussian(img, sigma, work):
     ndimage.gaussian_filter1d(img, sigma, axis=1, mode="nearest", truncate=3.0, output=work)
     H = img.shape[0]
     rows = np.clip(np.arange(-r, H + r), 0, H - 1)
-    step = max(1, _CHUNK * 4 // img.shape[1])
-    for a in range(0, H, step):
-        n = min(step, H - a)
-        block = work[rows[a : a + n + 2 * r]]  # the chunk's rows and r more on each side
-        o = img[a : a + n]
+    for c in _row_chunks(img.shape):
+        o = img[c]
+        n = len(o)
+        block = work[rows[c.start : c.start + n + 2 * r]]  # the chunk's rows and r more on each side
         np.multiply(block[r : r + n], w[0], out=o)
         for k in range(1, r + 1):
             pair = block[r - k : r - k + n] + block[r + k : r + k + n]
