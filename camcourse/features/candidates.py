@@ -347,33 +347,35 @@ def _upsample_linear(a, n, b, axis, out=None):
 def _saddles(smooth):
     """``max(0, -det H)`` of an already smoothed image, with central differences (cheap, and enough here).
 
-    Written into two full-size buffers (the response and one for the products), the
-    operations in the order of the plain expressions ``Hrc * Hrc - Hrr * Hcc``: fresh
-    full-size temporaries cost more in page faults than the arithmetic.
+    Computed a chunk of rows at a time (each chunk's passes run in cache), the
+    operations in the order of the plain expressions ``Hrc * Hrc - Hrr * Hcc``; zero on
+    the border, where a difference lacks a neighbour.
     """
     s = smooth
-    A = np.empty_like(s)  # Hrr, then Hrr * Hcc
-    B = np.empty_like(s)  # Hcc, then Hrc and the response
-    # Hrr = s[2:] - 2 s[1:-1] + s[:-2], zero on the first and last rows.
-    np.multiply(s[1:-1], -2, out=A[1:-1])
-    A[1:-1] += s[2:]
-    A[1:-1] += s[:-2]
-    A[0], A[-1] = 0, 0
-    np.multiply(s[:, 1:-1], -2, out=B[:, 1:-1])
-    B[:, 1:-1] += s[:, 2:]
-    B[:, 1:-1] += s[:, :-2]
-    B[:, 0], B[:, -1] = 0, 0
-    A *= B
-    # Hrc, zero on the border.
-    inner = B[1:-1, 1:-1]
-    np.subtract(s[2:, 2:], s[2:, :-2], out=inner)
-    inner -= s[:-2, 2:]
-    inner += s[:-2, :-2]
-    inner *= 0.25
-    B[0], B[-1], B[:, 0], B[:, -1] = 0, 0, 0, 0
-    B *= B
-    B -= A
-    return np.maximum(B, 0.0, out=B)
+    R = np.empty_like(s)
+    R[0], R[-1], R[:, 0], R[:, -1] = 0, 0, 0, 0
+    H = s.shape[0]
+    for c in _row_chunks(s.shape):
+        a, b = max(c.start, 1), min(c.stop, H - 1)
+        if a >= b:
+            continue
+        up, mid, down = s[a - 1 : b - 1], s[a:b], s[a + 1 : b + 1]
+        A = np.multiply(mid, -2)  # Hrr = s[r+1] - 2 s[r] + s[r-1], then Hrr * Hcc
+        A += down
+        A += up
+        B = np.multiply(mid[:, 1:-1], -2)  # Hcc on the inner columns
+        B += mid[:, 2:]
+        B += mid[:, :-2]
+        A[:, 1:-1] *= B
+        # Hrc on the inner columns, into B.
+        np.subtract(down[:, 2:], down[:, :-2], out=B)
+        B -= up[:, 2:]
+        B += up[:, :-2]
+        B *= 0.25
+        B *= B
+        B -= A[:, 1:-1]
+        np.maximum(B, 0.0, out=R[a:b, 1:-1])
+    return R
 
 
 def _max_filter(R, r):
