@@ -907,3 +907,15 @@ def test_level_smoothing_is_scipys_gaussian_filter(shape):
         want = ndimage.gaussian_filter(img, sigma, mode="nearest", truncate=3.0)
         got = _gaussian(img.copy(), sigma, np.empty_like(img))
         np.testing.assert_allclose(got, want, atol=1e-6)
+
+
+def test_chunked_peaks_are_the_local_maxima_of_scipys_maximum_filter():
+    from scipy import ndimage
+
+    from camcourse.features.candidates import _CHUNK, _peaks
+
+    rng = np.random.default_rng(15)
+    R = np.maximum(rng.random((_CHUNK * 4 // 60 * 3 + 11, 60)) - 0.5, 0).astype(np.float32)
+    for r in (1, 2, 3):
+        want = (R == ndimage.maximum_filter(R, 2 * r + 1, mode="constant")) & (R > 0)
+        assert np.array_equal(_peaks(R, r), want)

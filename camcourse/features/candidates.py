@@ -395,6 +395,20 @@ def _max_filter(R, r):
     return out
 
 
+def _peaks(R, r):
+    """``(R == _max_filter(R, r)) & (R > 0)``, a chunk of rows at a time (with ``r`` rows more on each side
+    for the filter), so that no full-size copy of ``R`` is made."""
+    H = R.shape[0]
+    peak = np.empty(R.shape, bool)
+    for c in _row_chunks(R.shape):
+        lo, hi = max(c.start - r, 0), min(c.stop + r, H)
+        Rc = R[c]
+        M = _max_filter(R[lo:hi], r)[c.start - lo : c.start - lo + len(Rc)]
+        np.equal(Rc, M, out=peak[c])
+        peak[c] &= Rc > 0
+    return peak
+
+
 def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
     """Verified corner candidates on a normalised, smoothed level.
 
@@ -403,7 +417,7 @@ def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
     the refinement runs once at the end), their ring contrast and odd ratio.
     """
     R = _saddles(smooth)
-    peak = (R == _max_filter(R, PEAK_RADIUS)) & (R > 0)
+    peak = _peaks(R, PEAK_RADIUS)
     b = PEAK_RADIUS + 1
     peak[:b], peak[-b:], peak[:, :b], peak[:, -b:] = False, False, False, False
     if mask is not None:
