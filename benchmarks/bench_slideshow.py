@@ -18,7 +18,8 @@ The 1-minute load average is printed with the table: on a shared 2-core
 machine the figures move with whatever else runs.
 
 Run: ``.venv/bin/python benchmarks/bench_slideshow.py [--presses N] [--backends inline,widget]``
-(about 2 minutes per backend). It prints a note and returns when Chromium or
+(about 2 minutes per backend); ``--pythonpath DIR`` times another copy of camcourse
+(e.g. an export of an older commit), as in ``bench_browser.py``. It prints a note and returns when Chromium or
 Playwright is missing.
 """
 
@@ -53,14 +54,14 @@ def notebook(backend: str) -> dict:
     return nb
 
 
-def measure_backend(playwright, backend: str, presses: int = PRESSES) -> dict:
+def measure_backend(playwright, backend: str, presses: int = PRESSES, pythonpath=None) -> dict:
     """Per explorer: key-press latencies in the slideshow (ms) and presses without a picture."""
     from test_slideshow import ON_SLIDE
 
     results = {}
     with tempfile.TemporaryDirectory(prefix="camcourse-bench-slides-") as tmp:
         name = f"slides-{backend}.ipynb"
-        with browser_lab.Lab(Path(tmp), {name: notebook(backend)}) as lab:
+        with browser_lab.Lab(Path(tmp), {name: notebook(backend)}, pythonpath=pythonpath) as lab:
             browser = lab.launch(playwright)
             try:
                 context = browser.new_context(viewport=browser_lab.VIEWPORT)
@@ -119,6 +120,7 @@ def main(argv=None):
     parser.add_argument("--backends", default="inline,widget")
     parser.add_argument("--presses", type=int, default=PRESSES)
     parser.add_argument("--json", help="also write the raw figures to this file")
+    parser.add_argument("--pythonpath", help="time the camcourse found in this directory instead")
     args = parser.parse_args(argv if argv is not None else [])
     # A SIGTERM (a timeout) unwinds through the finally blocks that stop the server, kernels and browser.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
@@ -133,7 +135,7 @@ def main(argv=None):
     results = {}
     with sync_playwright() as p:
         for backend in args.backends.split(","):
-            results[backend] = measure_backend(p, backend, args.presses)
+            results[backend] = measure_backend(p, backend, args.presses, args.pythonpath)
             if args.json:
                 Path(args.json).write_text(json.dumps({"slideshow": results, "load": os.getloadavg()}))
     report(results)

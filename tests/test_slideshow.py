@@ -31,7 +31,9 @@ from __future__ import annotations
 import base64
 import io
 import json
+import os
 import re
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -69,12 +71,20 @@ ON_SLIDE = """(cell) => {
 # In the kernel: the explorer's first slider's parameter value, and an independent
 # drawing of a fresh explorer with the same settings (full canvas.draw()), base64 PNG.
 # As the explorer shows it: its text label is HTML beside the picture, not drawn, and
-# the inline backend's picture is cropped to the drawing (``crop``).
+# the inline backend's picture is cropped to the drawing (``crop``). The fresh explorer
+# draws on a plain Agg figure, also under ipympl: a canvas widget would have views in the
+# pages, which ask for pictures of it on their own, in another thread of the kernel
+# (the slideshow's page is served on a subshell), while it is drawn here.
 REFERENCE = """
 import base64, io
 import numpy as np
 from PIL import Image
-_ref = type({var})(**{var}.params)
+from camcourse.widgets import _base
+_was, _base.ipympl_active = _base.ipympl_active, lambda: False
+try:
+    _ref = type({var})(**{var}.params)
+finally:
+    _base.ipympl_active = _was
 if "label" in _ref.artists:
     _ref.artists["label"].set_visible(False)
 _ref.fig.canvas.draw()
@@ -131,10 +141,46 @@ def _readout(slides, cell: int) -> str:
     return text.strip().replace("\u2212", "-")  # d3's format writes a minus sign, U+2212
 
 
+def reference(page, var: str, param: str):
+    """The kernel's ``var.params[param]`` (text) and its independent drawing (RGB array), PNG bytes."""
+    value_text, ref_b64 = browser_lab.kernel_run(page, REFERENCE.format(var=var, param=param)).strip().split("\n")
+    ref_png = base64.b64decode(ref_b64)
+    return value_text, _rgb(ref_png), ref_png
+
+
+def settled_off(page, cell: int, ref, seconds: float = 10, label: str = "picture"):
+    """Fraction of the pixels of ``cell``'s picture off ``ref``, once it settles on it (or after ``seconds``).
+
+    A picture that does not settle is saved, with ``ref``, as ``test-artifacts/slideshow-<label>-*.png``.
+    """
+    # The last picture may still be on its way (the machine is shared).
+    deadline = time.monotonic() + seconds
+    while True:
+        png = browser_lab.picture(page, cell)
+        shown = _rgb(png)
+        assert shown.shape == ref.shape, (shown.shape, ref.shape)
+        off = (np.abs(shown - ref).max(axis=-1) > 16).mean()
+        if off < 0.002:
+            return off, png
+        if time.monotonic() > deadline:
+            from PIL import Image
+
+            ARTIFACTS.mkdir(exist_ok=True)
+            (ARTIFACTS / f"slideshow-{label}-shown.png").write_bytes(png)
+            Image.fromarray(ref.astype(np.uint8)).save(ARTIFACTS / f"slideshow-{label}-reference.png")
+            return off, png
+        time.sleep(0.2)
+
+
 def check_explorer_in_slideshow(
-    tmp_path, notebooks: dict, name: str, cell: int, var: str, param: str, presses: int = 4
+    tmp_path, notebooks: dict, name: str, cell: int, var: str, param: str, presses: int = 4, every_view=False
 ):
-    """The shared body of the tests; returns the console messages of the slideshow page."""
+    """The shared body of the tests; returns the console messages of the slideshow page.
+
+    With ``every_view``, after each press both views of the explorer (the
+    slideshow's and the notebook's, two pages on one kernel-side widget) must
+    settle on the kernel's drawing of the new value, not only the slide at the end.
+    """
     assert INSTALLED_OVERRIDE.is_file() and INSTALLED_OVERRIDE.read_bytes() == OVERRIDE.read_bytes(), (
         f"{INSTALLED_OVERRIDE} is missing or stale: the venv rules of the Makefile install it (make .venv/...-stamp)"
     )
@@ -157,10 +203,18 @@ def check_explorer_in_slideshow(
 
             handle = browser_lab.slider_handle(slides, cell)
             handle.focus()
-            for _ in range(presses):
+            for k in range(presses):
                 assert browser_lab.press(slides, cell, "ArrowUp") is not None, (
                     "a key press on the slider brought no new picture in the slideshow"
                 )
+                if every_view:
+                    _, ref, _ = reference(page, var, param)
+                    for view, pg in (("slideshow", slides), ("notebook", page)):
+                        off, _ = settled_off(pg, cell, ref, label=f"press{k + 1}-{view}")
+                        assert off < 0.002, (
+                            f"after press {k + 1} the {view} view does not show the kernel's picture "
+                            f"({off:.4f} of pixels differ)"
+                        )
             ARTIFACTS.mkdir(exist_ok=True)
             slides.screenshot(path=str(ARTIFACTS / f"slideshow-{Path(name).stem}.png"))
             after = _readout(slides, cell)
@@ -170,23 +224,10 @@ def check_explorer_in_slideshow(
             assert slides.evaluate("() => document.activeElement.classList.contains('noUi-handle')")
             assert slides.evaluate(ON_SLIDE, cell) == "ok", "the slideshow left the explorer's slide"
 
-            value_text, ref_b64 = (
-                browser_lab.kernel_run(page, REFERENCE.format(var=var, param=param)).strip().split("\n")
-            )
+            value_text, ref, ref_png = reference(page, var, param)
             assert f"{float(value_text):.2f}" == after, (value_text, after)
-            ref_png = base64.b64decode(ref_b64)
-            ref, start = _rgb(ref_png), _rgb(first)
-            # The last update may still be on its way (the machine is shared): the picture
-            # has to settle on the reference drawing within a few seconds.
-            deadline = time.monotonic() + 10
-            while True:
-                shown_png = browser_lab.picture(slides, cell)
-                shown = _rgb(shown_png)
-                assert shown.shape == ref.shape, (shown.shape, ref.shape)
-                off = (np.abs(shown - ref).max(axis=-1) > 16).mean()
-                if off < 0.002 or time.monotonic() > deadline:
-                    break
-                time.sleep(0.2)
+            start = _rgb(first)
+            off, shown_png = settled_off(slides, cell, ref)
             (ARTIFACTS / f"slideshow-{Path(name).stem}-shown.png").write_bytes(shown_png)
             (ARTIFACTS / f"slideshow-{Path(name).stem}-reference.png").write_bytes(ref_png)
             moved = (np.abs(start - ref).max(axis=-1) > 16).mean()
@@ -213,21 +254,94 @@ def test_lecture_explorer_moves_in_the_slideshow(tmp_path, chromium):
     check_explorer_in_slideshow(tmp_path, {LECTURE.name: nb}, LECTURE.name, cell, "explorer", "k1")
 
 
+IPYMPL_NOTEBOOK = ["%matplotlib widget\nfrom camcourse import widgets", "ex = widgets.DistortionExplorer()\nex.widget"]
+
+
 @pytest.mark.browser
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    reason="known intermittent bug (issue 15, open): under ipympl the slideshow's second view of the "
-    "canvas sometimes shows only the changed pixels of each update (diff frames with no full frame "
-    "under them: the static axes are missing) or lags one update; it passes in some runs, so it "
-    "is reported (XPASS/XFAIL) rather than gating. The default inline backend is gated (the test above)",
-)
 def test_ipympl_explorer_moves_in_the_slideshow(tmp_path, chromium):
-    """The same under ``%matplotlib widget``: ipympl's canvas extension loads into the slideshow too."""
-    nb = browser_lab.code_notebook(
-        ["%matplotlib widget\nfrom camcourse import widgets", "ex = widgets.DistortionExplorer()\nex.widget"]
+    """The same under ``%matplotlib widget``, with both views of the canvas checked after every press.
+
+    The slideshow opens a second page on the kernel's canvas widget; until
+    issue 15's fix both views could end on a wrong picture (only the changed
+    pixels of each update, or stale pixels of a missed one).
+    """
+    nb = browser_lab.code_notebook(IPYMPL_NOTEBOOK)
+    check_explorer_in_slideshow(tmp_path, {"ipympl.ipynb": nb}, "ipympl.ipynb", 1, "ex", "k1", 6, every_view=True)
+
+
+# ipympl's page as its front end (jupyter-matplotlib's MPLCanvasModel) treats the
+# pictures: a 'full' one clears the picture and is drawn, a 'diff' one is drawn
+# over the last picture (source-over). The page reads the mode when the image
+# has loaded, which may already be the mode of the next picture.
+FRONT_END = r"""
+import io, json, sys
+import numpy as np
+from PIL import Image
+from camcourse import widgets as w
+assert w.ipympl_active()
+ex = w.DistortionExplorer()
+ex.widget
+c = ex.fig.canvas
+c.syncing_data_url = False  # what a view's 'initialized' message does
+frames = []  # (mode, RGBA picture, the kernel's buffer when it was sent)
+c.send_binary = lambda data: frames.append(
+    (c._current_image_mode, np.asarray(Image.open(io.BytesIO(data)).convert("RGBA")).astype(float),
+     np.asarray(c.buffer_rgba()).copy()))
+c.handle_refresh({})  # a new view asks for a whole picture (the slideshow's, when it opens)
+c.handle_draw({})
+for k1 in (0.05, 0.1, 0.15, 0.2, 0.25, 0.3):
+    ex.update(k1=k1)
+
+def over(page, src):
+    a = src[..., 3:] / 255
+    out = src * a + page * (1 - a)
+    out[..., 3:] = 255 * (a + page[..., 3:] / 255 * (1 - a))
+    return out
+
+def replay(received, next_mode):
+    page = np.zeros_like(frames[0][1])
+    wrong = []
+    for i in received:
+        mode = frames[i + 1][0] if next_mode and i + 1 < len(frames) else frames[i][0]
+        if mode == "full":
+            page = np.zeros_like(page)
+        page = over(page, frames[i][1])
+        wrong.append(float((np.abs(page[..., :3] - frames[i][2][..., :3]).max(axis=-1) > 16).mean()))
+    return wrong
+
+n = len(frames)
+patterns = {"every picture": range(n), "one update missed": [i for i in range(n) if i != 2],
+            "every other": range(1, n, 2), "the first missed": range(1, n), "only the last": [n - 1]}
+print(json.dumps({"n": n, "modes": [f[0] for f in frames],
+                  "wrong": {f"{name}, mode {t}": replay(list(r), t == "of the next")
+                            for name, r in patterns.items() for t in ("its own", "of the next")}}))
+"""
+
+
+def test_ipympl_pictures_are_right_whatever_a_page_missed():
+    """Each pushed picture, drawn as ipympl's page draws it, shows the kernel's figure whichever came before.
+
+    Kernel side, without a browser: a new view's refresh, then six slider
+    updates; their pictures are replayed onto a page that receives all of
+    them, all but the second update's, every other one, all but the first
+    (the refresh's) or only the last, and that reads each picture's mode
+    either as its own or as the next picture's (already announced when the
+    image has loaded). After every picture it received, the page must equal
+    the kernel's buffer at that picture. Pictures of only the changed pixels
+    (before issue 15's fix) pass only when the page misses nothing: with
+    one update missed about 2% of the pixels stay stale, without the
+    refresh's picture about 90% are blank.
+    """
+    env = dict(os.environ, MPLBACKEND="module://ipympl.backend_nbagg")
+    run = subprocess.run(
+        [sys.executable, "-c", FRONT_END], cwd=REPO, env=env, capture_output=True, text=True, timeout=120
     )
-    check_explorer_in_slideshow(tmp_path, {"ipympl.ipynb": nb}, "ipympl.ipynb", 1, "ex", "k1")
+    assert run.returncode == 0, run.stderr[-3000:]
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["n"] == 7, out["n"]  # the refresh's picture and one per update: none dropped in the kernel
+    bad = {name: max(wrong) for name, wrong in out["wrong"].items() if max(wrong) >= 0.002}
+    assert not bad, f"a page that missed pictures shows a wrong one (fraction of pixels off): {bad}"
 
 
 def test_broken_extension_pattern_matches_what_rise_logged():

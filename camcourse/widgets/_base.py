@@ -12,9 +12,11 @@ the ipywidgets layout. The package docstring says how these fit together.
 
 from __future__ import annotations
 
+import functools
 import html
 import io
 import struct
+import threading
 import zlib
 
 import matplotlib
@@ -147,28 +149,47 @@ def _encode_png(pixels, level=_PNG_LEVEL, *, drop_alpha=True) -> bytes:
 
 
 def _ipympl_diff_image(canvas):
-    """ipympl's picture update, encoded by :func:`_encode_png` at ``_PNG_LEVEL``.
+    """ipympl's picture update: always the whole picture, encoded by :func:`_encode_png`.
 
-    Does what matplotlib's ``FigureCanvasWebAggCore.get_diff_image`` does
-    (the whole picture when its size changed or it has transparency, else
-    only the changed pixels over transparent ones, which the browser
-    composites over its last picture), whose Pillow encoder at the default
-    zlib level is most of the kernel's cost of a pushed picture.
+    matplotlib's ``FigureCanvasWebAggCore.get_diff_image``, which this
+    replaces, sends only the changed pixels (a 'diff' frame) whenever it
+    can. ipympl's page draws such a frame over whatever it drew last, and a
+    page can miss a frame without the kernel knowing: it loads each
+    picture as an image in the background, and a picture that arrives
+    before the previous one has loaded cancels that load (a busy or loaded
+    page, two pictures in a row). Every later diff then lands on a stale
+    picture, and a missed whole frame leaves a new view (the slideshow's,
+    which opens a second page on the same canvas) with only the changed
+    pixels on blank (issue 15, docs/slideshow.md). A whole frame is right
+    whatever the page missed, and costs a few ms more to encode at
+    ``_PNG_LEVEL`` (benchmarks/bench_browser.py).
     """
     if not canvas._png_is_old:
         return None
     pixels = np.asarray(canvas.get_renderer().buffer_rgba())
-    words = pixels.view(np.uint32)[..., 0]
-    last = getattr(canvas, "_last_buff", None)
-    if canvas._force_full or last is None or last.shape != words.shape or (pixels[..., 3] != 255).any():
-        canvas.set_image_mode("full")
-        out = pixels
-    else:
-        canvas.set_image_mode("diff")
-        out = np.where((words != last)[..., None], pixels, 0).astype(np.uint8)
-    canvas._last_buff = words.copy()
+    canvas.set_image_mode("full")
+    # ipympl makes its data URL from _last_buff while no view is there yet.
+    canvas._last_buff = pixels.view(np.uint32)[..., 0].copy()
     canvas._force_full = canvas._png_is_old = False
-    return _encode_png(out)
+    return _encode_png(pixels)
+
+
+def _serialised(method):
+    """Run an explorer's ``method`` in one thread at a time (its ``_lock``, re-entrant).
+
+    ipykernel 7 may handle the comm messages of a second page on the same
+    widgets (the slideshow's) on a subshell thread, beside the main one: a
+    picture request of one page and a slider move of the other then render
+    the same figure at once, and a live background drawn meanwhile keeps
+    whatever the other thread had shown or hidden (issue 15).
+    """
+
+    @functools.wraps(method)
+    def serialised(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return serialised
 
 
 def _agg_draw(canvas):
@@ -407,6 +428,7 @@ class Explorer:
         self._syncing = False
         self._pending = {}  # control -> latest value, not drawn yet
         self._busy = False
+        self._lock = threading.RLock()  # see _serialised
         self.updates_drawn = 0  # live pictures made (each coalesced batch of control moves makes one)
         self.fig = _new_figure(self.figsize, self.dpi)
         self._build()
@@ -473,6 +495,7 @@ class Explorer:
                 f"{type(self).__name__} has no parameter {unknown[0]!r}; expected one of {', '.join(self._defaults)}"
             )
 
+    @_serialised
     def update(self, **changes):
         """Change settings, recompute and move the artists in place.
 
@@ -552,6 +575,7 @@ class Explorer:
         return self._widget
 
     # --- plumbing ----------------------------------------------------------------------
+    @_serialised
     def _on_control(self, name, value):
         """A control moved: draw its value, or, while an update runs, keep only the latest for next."""
         if self._syncing:
@@ -596,6 +620,7 @@ class Explorer:
         finally:
             self._syncing = False
 
+    @_serialised
     def _refresh(self, level=_PNG_LEVEL):
         """Bring the live picture up to date (nothing to do before the widget exists on Agg)."""
         ipympl = _canvas_is_widget(self.fig)
