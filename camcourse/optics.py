@@ -721,15 +721,22 @@ def blur_by_depth(
         )
     diameters = np.atleast_1d(circle_of_confusion(f, n, focus_distance, levels)) / pitch
     work = img.astype(np.float64, copy=False)
-    colour = np.zeros_like(work)
+    planes = work[..., None] if work.ndim == 2 else work
+    colour = np.zeros(planes.shape)
     alpha = np.zeros(img.shape[:2])
     for level, diam in zip(levels[::-1], diameters[::-1]):  # far to near
         mask = (z == level).astype(float)
-        a = np.clip(defocus(mask, diam), 0.0, 1.0)
-        c = defocus(work * (mask if work.ndim == 2 else mask[..., None]), diam)
+        # One kernel per layer for its coverage and its premultiplied channels
+        # (the explorers redraw all layers on every slider move).
+        kernel = pillbox_kernel(diam)
+        method = "fft" if kernel.shape[0] >= _FFT_MIN_SIDE else "direct"
+        a = np.clip(_convolve2d(mask, kernel, method), 0.0, 1.0)
+        c = np.stack([_convolve2d(p * mask, kernel, method) for p in np.moveaxis(planes, -1, 0)], axis=-1)
         keep = 1.0 - a
-        colour = c + (keep if work.ndim == 2 else keep[..., None]) * colour
+        colour = c + keep[..., None] * colour
         alpha = a + keep * alpha
+    if work.ndim == 2:
+        colour = colour[..., 0]
     # Every pixel belongs to some layer, whose own blurred coverage there is > 0,
     # so alpha is strictly positive; dividing restores full opacity at occlusions.
     return colour / (alpha if work.ndim == 2 else alpha[..., None])
