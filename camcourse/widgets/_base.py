@@ -171,7 +171,8 @@ def _ipympl_diff_image(canvas):
     # ipympl makes its data URL from _last_buff while no view is there yet.
     canvas._last_buff = pixels.view(np.uint32)[..., 0].copy()
     canvas._force_full = canvas._png_is_old = False
-    return _encode_png(pixels)
+    # Opaque RGBA as it stands: dropping the alpha byte is a strided copy that costs more than deflating it.
+    return _encode_png(pixels, drop_alpha=False)
 
 
 def _serialised(method):
