@@ -137,28 +137,42 @@ def _ring_scores(smooth, xi, radius=RING_RADIUS):
 def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
     """:func:`_ring_scores` at the most symmetric of 3 x 3 shifts of the ring's centre (by ``RING_SHIFT``).
 
-    Returns the scores and the shifted points.
+    Returns the scores and the shifted points. The scores are taken from the nine
+    rings already sampled (not from a tenth look at the best one), with the ring
+    coordinates summed in :func:`_ring_scores`' order, so that they are the same numbers.
     """
     xi = np.asarray(xi, float)
     radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))
-    best = np.zeros(len(xi), np.intp)
+    # Per point and shift: odd ratio, mean, contrast, balance.
+    scores = np.empty((4, len(xi), len(_SHIFTS)))
     for sl in _blocks(len(xi), len(_SHIFTS) * _RING_SAMPLES):
         x, rad = xi[sl], radius[sl, None]
-        # (n, 9, K): the ring around each point, moved by each shift.
-        c = (x[:, :1] + rad * _UNIT[:, 0])[:, None, :] + _SHIFTS[:, :1]
-        r = (x[:, 1:] + rad * _UNIT[:, 1])[:, None, :] + _SHIFTS[:, 1:]
-        _, contrast, odd_rms = _symmetry(_ring_samples(smooth, c, r))
+        # (n, 9, K): the ring around each point moved by each shift, as (point + shift) + ring.
+        c = (x[:, None, :1] + _SHIFTS[:, :1]) + (rad * _UNIT[:, 0])[:, None, :]
+        r = (x[:, None, 1:] + _SHIFTS[:, 1:]) + (rad * _UNIT[:, 1])[:, None, :]
+        v = _ring_samples(smooth, c, r)
+        mean, contrast, odd_rms = _symmetry(v)
         with np.errstate(divide="ignore", invalid="ignore"):
-            best[sl] = np.argmin(np.where(contrast > 0, odd_rms / contrast, np.inf), axis=1)
+            scores[0, sl] = np.where(contrast > 0, odd_rms / contrast, np.inf)
+        scores[1, sl], scores[2, sl] = mean, contrast
+        scores[3, sl] = (v < mean[..., None]).mean(axis=-1)
+    n = np.arange(len(xi))
+    best = np.argmin(scores[0], axis=1)
+    odd, mean, contrast, balance = scores[:, n, best]
     pts = xi + _SHIFTS[best]
-    return _ring_scores(smooth, pts, radius), pts
+    mean, contrast = mean.astype(smooth.dtype), contrast.astype(smooth.dtype)  # exact: as they were computed
+    with np.errstate(divide="ignore", invalid="ignore"):
+        centre = np.abs(_ring_samples(smooth, pts[:, 0], pts[:, 1]) - mean) / contrast
+    return (odd, contrast, balance, centre), pts
 
 
 #: Ring samples per block of the ring tests. A level's candidates take some 10^5 samples;
 #: as one set of arrays, each temporary is a fresh mapping of the allocator, whose page
-#: faults cost more than the arithmetic. Blocks of about this many samples keep every
-#: temporary small enough to be recycled (and to stay in cache).
-_BLOCK_SAMPLES = 8192
+#: faults cost more than the arithmetic; in small blocks, numpy's per-call overhead
+#: dominates. Blocks of about this many samples (float64 temporaries of 256 kB) were the
+#: fastest measured on OpenCV's 640 x 480 samples (8192: 31 ms a photo, 32768: 29 ms,
+#: 65536: 33 ms).
+_BLOCK_SAMPLES = 32768
 
 
 def _blocks(n, per_point):
@@ -285,8 +299,11 @@ def _wide_blur(img, s, out=None):
     b = max(1, int(s // 4))
     H, W = img.shape
     small = ndimage.gaussian_filter(_block_mean_edge(img, b), s / b, mode="nearest", truncate=3.0)
-    # Columns first, on the small array: gathers along the last axis are the slow ones.
-    return _upsample_linear(_upsample_linear(small, W, b, 1), H, b, 0, out)
+    # Columns first, on the small array: gathers along the last axis are the slow ones,
+    # so that pass gathers rows of the transposed small array (the same sums, about half
+    # the time) and is transposed back.
+    cols = _upsample_linear(np.ascontiguousarray(small.T), W, b, 0)
+    return _upsample_linear(np.ascontiguousarray(cols.T), H, b, 0, out)
 
 
 def _block_mean_edge(img, b):
