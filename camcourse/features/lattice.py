@@ -88,43 +88,50 @@ def _grow(P, seed, steps, tree, smooth, amp):
     predictions of a whole front are matched at once. Returns a dict
     ``(i, j) -> candidate index``.
     """
+    # The per-corner bookkeeping runs on Python floats (the same IEEE operations as on
+    # numpy's 2-vectors, without their per-call set-up); the matching stays in numpy.
+    Pl = P.tolist()
     grid = {(0, 0): seed}
     at = {seed: (0, 0)}
-    local = {(0, 0): (np.asarray(steps[0], float), np.asarray(steps[1], float))}
+    local = {(0, 0): (tuple(float(x) for x in steps[0]), tuple(float(x) for x in steps[1]))}
     front = [(0, 0)]
     dirs = ((1, 0), (-1, 0), (0, 1), (0, -1))
     while front:
-        src, dst, pred = [], [], []
+        src, dst, pred, psrc = [], [], [], []
         for i, j in front:
-            p = P[grid[i, j]]
-            va, vb = local[i, j]
+            px, py = p = Pl[grid[i, j]]
+            (ax, ay), (bx, by) = local[i, j]
             for di, dj in dirs:
                 nij = (i + di, j + dj)
                 if nij in grid:
                     continue
                 back = (i - di, j - dj)
-                pred.append(2 * p - P[grid[back]] if back in grid else p + di * va + dj * vb)
+                if back in grid:
+                    qx, qy = Pl[grid[back]]
+                    pred.append((2 * px - qx, 2 * py - qy))
+                else:
+                    pred.append((px + di * ax + dj * bx, py + di * ay + dj * by))
+                psrc.append(p)
                 src.append((i, j))
                 dst.append((di, dj))
         if not pred:
             break
-        pred = np.array(pred)
-        psrc = P[[grid[ij] for ij in src]]
+        pred, psrc = np.array(pred), np.array(psrc)
         dist, k = tree.query(pred)
         ok = (k < len(P)) & (dist < SNAP_TOLERANCE * np.linalg.norm(pred - psrc, axis=1))
         kk = np.minimum(k, len(P) - 1)
         ok &= _edge_ok(smooth, psrc, P[kk], amp)
         front = []
-        for n in np.flatnonzero(ok):
-            (i, j), (di, dj), c = src[n], dst[n], int(k[n])
+        for n, c in zip(np.flatnonzero(ok).tolist(), k[ok].tolist()):
+            (i, j), (di, dj) = src[n], dst[n]
             nij = (i + di, j + dj)
             if nij in grid or c in at:
                 continue
             grid[nij] = c
             at[c] = nij
-            v = P[c] - P[grid[i, j]]
+            (cx, cy), (sx, sy) = Pl[c], Pl[grid[i, j]]
             va, vb = local[i, j]
-            local[nij] = (di * v, vb) if di else (va, dj * v)
+            local[nij] = ((di * (cx - sx), di * (cy - sy)), vb) if di else (va, (dj * (cx - sx), dj * (cy - sy)))
             front.append(nij)
     return grid
 
@@ -156,12 +163,28 @@ def _fit_homographies(U, X, w):
     r1 = np.stack([u, v, one, zero, zero, zero, -x * u, -x * v, -x], -1)
     r2 = np.stack([zero, zero, zero, u, v, one, -y * u, -y * v, -y], -1)
     A = np.concatenate([r1, r2], axis=1) * np.concatenate([w, w], axis=1)[..., None]
-    # The least-squares solution is the eigenvector of A^T A with the smallest eigenvalue:
-    # a 9 x 9 symmetric problem per fit is about half the work of the SVD of the 2K x 9 A.
-    # The coordinates come normalised (about unit size), so squaring A's condition costs
-    # nothing measurable.
-    _, V = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
-    return V[..., 0].reshape(N, 3, 3)
+    M = np.matmul(A.transpose(0, 2, 1), A)
+    # The least-squares solution is the eigenvector of M = A^T A with the smallest
+    # eigenvalue. U is centred on the target and X on its neighbours' centroid, so H[2, 2]
+    # is about 1, never near 0: the solution with H[2, 2] = 1 (the 8 x 8 normal equations)
+    # is within the misfit of that eigenvector, and one step of inverse iteration from it
+    # reaches the eigenvector to rounding (the smallest eigenvalue, the squared misfit, is
+    # orders of magnitude below the next). Two batched solves cost a fifth of a 9 x 9 eigh
+    # per fit. Fits with fewer than 5 pairs (singular) or whose solve fails keep the eigh.
+    few = (w > 0).sum(axis=1) < 5
+    Ms = np.where(few[:, None, None], np.eye(9), M)
+    try:
+        h = np.linalg.solve(Ms[:, :8, :8], -Ms[:, :8, 8:])[..., 0]
+        h = np.concatenate([h, np.ones((N, 1))], axis=1)
+        g = np.linalg.solve(Ms, h[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        g = np.full((N, 9), np.nan)
+    with np.errstate(invalid="ignore", over="ignore"):
+        g /= np.linalg.norm(g, axis=1, keepdims=True)
+    bad = few | ~np.isfinite(g).all(axis=1)
+    if bad.any():
+        g[bad] = np.linalg.eigh(M[bad])[1][..., 0]
+    return g.reshape(N, 3, 3)
 
 
 def _neighbour_predictions(X, valid, targets, radius=CHECK_RADIUS):
