@@ -788,6 +788,39 @@ def test_second_opinion_still_refuses_a_wrong_corner_on_the_outer_ring():
         assert where in {tuple(b) for b in _second_opinion(X, bad)}, (where, by)
 
 
+def test_fitted_homographies_are_the_svd_dlt_solution():
+    # The batched fit (8 x 8 solve, then one inverse-iteration step) must give the classic
+    # DLT answer, the last right singular vector of the weighted 2K x 9 system, including
+    # fits with dropped pairs; fits of fewer than 5 pairs fall back to an eigen-decomposition.
+    from camcourse.features import lattice
+
+    rng = np.random.default_rng(11)
+    d = np.arange(-2, 3)
+    di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
+    U = np.stack([di, dj], -1)[(di != 0) | (dj != 0)].astype(float)
+    N, K = 40, len(U)
+    U = np.broadcast_to(U, (N, K, 2)).copy()
+    H0 = np.eye(3) + rng.normal(0, 0.05, (N, 3, 3))
+    Xh = np.einsum("nij,nkj->nki", H0, np.concatenate([U, np.ones((N, K, 1))], -1))
+    X = Xh[..., :2] / Xh[..., 2:] + rng.normal(0, 1e-2, (N, K, 2))
+    w = (rng.random((N, K)) > 0.3).astype(float)
+    w[:3] = 0.0
+    w[:3, [0, 4, 19, 23]] = 1.0  # the four pairs of the block's corners only
+    H = lattice._fit_homographies(U, X, w)
+    for n in range(N):
+        rows = []
+        for (u, v), (x, y), wk in zip(U[n], X[n], w[n]):
+            rows.append(wk * np.array([u, v, 1, 0, 0, 0, -x * u, -x * v, -x]))
+            rows.append(wk * np.array([0, 0, 0, u, v, 1, -y * u, -y * v, -y]))
+        h = np.linalg.svd(np.array(rows))[2][-1]
+        got = H[n].ravel()
+        assert np.allclose(got * np.sign(got @ h), h, atol=1e-8), n
+    # Noise-free correspondences: the prediction at the centre node is exact.
+    Xe = Xh[..., :2] / Xh[..., 2:]
+    H = lattice._fit_homographies(U, Xe, np.ones((N, K)))
+    assert np.allclose(H[:, :2, 2] / H[:, 2:, 2], H0[:, :2, 2] / H0[:, 2:, 2], atol=1e-10)
+
+
 # --- detector engineer's block: the blocked ring tests and the buffered front end ----------
 
 
