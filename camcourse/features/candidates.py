@@ -258,7 +258,7 @@ def _normalise(level, sigma=SMOOTH_SIGMA):
 
 
 def _row_chunks(shape):
-    """Slices of the rows of an image of ``shape``, about ``4 _CHUNK`` pixels each (a few hundred kB)."""
+    """Slices of the rows of an image of ``shape``, about ``4 _CHUNK`` pixels each (about 0.5 MB in float32)."""
     step = max(1, _CHUNK * 4 // shape[1])
     return [slice(a, a + step) for a in range(0, shape[0], step)]
 
@@ -326,9 +326,12 @@ def _block_mean_edge(img, b):
     return out
 
 
-#: Elements per chunk of the linear upsampling: each chunk's temporaries stay small
-#: enough for the allocator to recycle.
-_CHUNK = 16384
+#: Elements per chunk of the linear upsampling (four times this for the row chunks of
+#: the other full-size passes): each chunk's temporaries stay small enough for the
+#: allocator to recycle, and few enough chunks that numpy's per-call overhead stays small
+#: (OpenCV's 640 x 480 samples: 16384 and 24576 about 0.7 ms a photo slower, 65536 about
+#: 2 ms slower).
+_CHUNK = 32768
 
 
 def _upsample_linear(a, n, b, axis, out=None):
