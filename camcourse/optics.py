@@ -636,15 +636,17 @@ def defocus(image: ArrayLike, diameter: float, *, method: str = "auto") -> NDArr
         raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
     if method not in ("auto", "direct", "fft"):
         raise ValueError(f"method must be 'auto', 'direct' or 'fft', got {method!r}")
-    kernel = pillbox_kernel(diameter)
+    out = _convolve_channels(img.astype(np.float64, copy=False), pillbox_kernel(diameter), method)
+    return out.astype(img.dtype, copy=False)
+
+
+def _convolve_channels(work, kernel, method="auto"):
+    """Convolve an (H, W) or (H, W, C) float image channel by channel; ``"auto"`` picks FFT for wide kernels."""
     if method == "auto":
         method = "fft" if kernel.shape[0] >= _FFT_MIN_SIDE else "direct"
-    work = img.astype(np.float64, copy=False)
     if work.ndim == 2:
-        out = _convolve2d(work, kernel, method)
-    else:
-        out = np.stack([_convolve2d(work[..., ch], kernel, method) for ch in range(work.shape[2])], axis=-1)
-    return out.astype(img.dtype, copy=False)
+        return _convolve2d(work, kernel, method)
+    return np.stack([_convolve2d(work[..., ch], kernel, method) for ch in range(work.shape[2])], axis=-1)
 
 
 def blur_by_depth(
@@ -726,20 +728,19 @@ def blur_by_depth(
     alpha = np.zeros(img.shape[:2])
     for level, diam in zip(levels[::-1], diameters[::-1]):  # far to near
         mask = (z == level).astype(float)
-        # One kernel per layer for its coverage and its premultiplied channels
-        # (the explorers redraw all layers on every slider move).
-        kernel = pillbox_kernel(diam)
-        method = "fft" if kernel.shape[0] >= _FFT_MIN_SIDE else "direct"
-        a = np.clip(_convolve2d(mask, kernel, method), 0.0, 1.0)
-        c = np.stack([_convolve2d(p * mask, kernel, method) for p in np.moveaxis(planes, -1, 0)], axis=-1)
+        # The layer's premultiplied channels and its coverage blurred together, with
+        # one kernel (the explorers redraw all layers on every slider move).
+        blurred = _convolve_channels(
+            np.concatenate([planes * mask[..., None], mask[..., None]], axis=-1), pillbox_kernel(diam)
+        )
+        a = np.clip(blurred[..., -1], 0.0, 1.0)
         keep = 1.0 - a
-        colour = c + keep[..., None] * colour
+        colour = blurred[..., :-1] + keep[..., None] * colour
         alpha = a + keep * alpha
-    if work.ndim == 2:
-        colour = colour[..., 0]
     # Every pixel belongs to some layer, whose own blurred coverage there is > 0,
     # so alpha is strictly positive; dividing restores full opacity at occlusions.
-    return colour / (alpha if work.ndim == 2 else alpha[..., None])
+    colour /= alpha[..., None]
+    return colour[..., 0] if work.ndim == 2 else colour
 
 
 # --------------------------------------------------------------------------------------
