@@ -122,7 +122,7 @@ def _ring_scores(smooth, xi, radius=RING_RADIUS):
     xi = np.asarray(xi, float)
     radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))[:, None]
     out = np.empty((4, len(xi)))
-    for sl in _blocks(len(xi), _RING_SAMPLES):
+    for sl in _point_blocks(len(xi), _RING_SAMPLES):
         x, rad = xi[sl], radius[sl]
         v = _ring_samples(smooth, x[:, :1] + rad * _UNIT[:, 0], x[:, 1:] + rad * _UNIT[:, 1])
         mean, contrast, odd_rms = _symmetry(v)
@@ -145,7 +145,7 @@ def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
     radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))
     # Per point and shift: odd ratio, mean, contrast, balance.
     scores = np.empty((4, len(xi), len(_SHIFTS)))
-    for sl in _blocks(len(xi), len(_SHIFTS) * _RING_SAMPLES):
+    for sl in _point_blocks(len(xi), len(_SHIFTS) * _RING_SAMPLES):
         x, rad = xi[sl], radius[sl, None]
         # (n, 9, K): the ring around each point moved by each shift, as (point + shift) + ring.
         c = (x[:, None, :1] + _SHIFTS[:, :1]) + (rad * _UNIT[:, 0])[:, None, :]
@@ -175,7 +175,7 @@ def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
 _BLOCK_SAMPLES = 32768
 
 
-def _blocks(n, per_point):
+def _point_blocks(n, per_point):
     """Slices of ``range(n)`` of about ``_BLOCK_SAMPLES / per_point`` points each."""
     step = max(1, _BLOCK_SAMPLES // per_point)
     return [slice(a, a + step) for a in range(0, n, step)]

@@ -289,7 +289,7 @@ def _window_gradients(coef, idx, q, stride, m, L=None, size=None, blocks=None):
     lo = i0 - ((size - 6) // 2 + 2)
     if lo.min() < 0 or lo[:, 0].max() + size > coef.shape[2] or lo[:, 1].max() + size > coef.shape[1]:
         raise ValueError("window outside its crop")  # a bug, not bad input: crops are sized for the windows
-    blocks = _blocks(coef, size) if blocks is None else blocks
+    blocks = _coef_blocks(coef, size) if blocks is None else blocks
     block = blocks[idx, lo[:, 1], lo[:, 0]]  # (n, size rows, size cols)
     by_col = block @ cols.reshape(n, size, 2 * L)  # (n, rows, [d/dcol | plain] x L)
     rows = rows.reshape(n, 2, L, size)
@@ -298,7 +298,7 @@ def _window_gradients(coef, idx, q, stride, m, L=None, size=None, blocks=None):
     return g_col.reshape(n, -1).astype(float), g_row.reshape(n, -1).astype(float)
 
 
-def _blocks(coef, size):
+def _coef_blocks(coef, size):
     """The view ``(N, R - size + 1, C - size + 1, size, size)`` of every ``size x size`` block of ``coef``."""
     return np.lib.stride_tricks.sliding_window_view(coef, (size, size), axis=(1, 2))
 
@@ -361,7 +361,7 @@ def _iterate_saddle(coef, start, idx, h, cap, dirs, height):
     for st in np.unique(stride):
         m[stride == st] = h[stride == st].max() // st
     L, size = int(2 * m.max() + 1), int((2 * stride * m).max() + 6)
-    blocks = _blocks(coef, size)
+    blocks = _coef_blocks(coef, size)
     uniform = stride.min() == stride.max()
     slots = np.arange(L) - (L - 1) / 2
     sc, sr = (a.ravel() for a in np.meshgrid(slots, slots))  # (K,) sample slots; offsets are stride * slots
