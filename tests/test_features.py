@@ -661,6 +661,11 @@ def test_max_filter_is_scipys_maximum_filter():
     R = np.maximum(rng.random((37, 52)) - 0.6, 0)  # saddle responses: >= 0, mostly 0
     for r in (1, 2, 3):
         assert np.array_equal(_max_filter(R, r), ndimage.maximum_filter(R, 2 * r + 1, mode="constant"))
+    # Ties (a few levels only) and the caller's buffers, which may hold anything before.
+    T = rng.integers(0, 3, (23, 31)).astype(np.float32)
+    out, work = np.full_like(T, 7.0), np.full_like(T, -1.0)
+    got = _max_filter(T, 2, out, work)
+    assert got is out and np.array_equal(got, ndimage.maximum_filter(T, 5, mode="constant"))
 
 
 @pytest.mark.parametrize("strides", [[1], [2], [3], [1, 2, 1]])  # [1, 2, 1]: mixed strides in one batch
@@ -952,3 +957,39 @@ def test_chunked_peaks_are_the_local_maxima_of_scipys_maximum_filter():
     for r in (1, 2, 3):
         want = (R == ndimage.maximum_filter(R, 2 * r + 1, mode="constant")) & (R > 0)
         assert np.array_equal(_peaks(R, r), want)
+    # Plateaus: every pixel of a tie is a peak; a smaller picture after a larger one
+    # (the kept buffers are cut to size).
+    T = np.repeat(np.repeat(rng.integers(0, 3, (15, 9)), 4, axis=0), 3, axis=1).astype(np.float32)
+    want = (T == ndimage.maximum_filter(T, 5, mode="constant")) & (T > 0)
+    assert np.array_equal(_peaks(T, 2), want)
+
+
+def test_kept_buffers_do_not_carry_over_between_searches_or_threads():
+    # The detector reuses its full-size buffers (_image._scratch) from call to call and
+    # keeps one set per thread: pictures of other sizes in between, and two threads
+    # searching at once, give the corners of a search on its own.
+    import threading
+
+    from camcourse.features._image import _as_image
+
+    pictures = []
+    for size, eye in (((320, 240), [5, 3, -12]), ((400, 300), [3, 2, -10]), ((320, 240), [4, 2, -11])):
+        cam = look_at(eye, [4, 2.5, 0], pi=(size[0] / 2, size[1] / 2), s=(300, 300))
+        pictures.append(np.round(render_checkerboard(cam, (9, 6), 1.0, size) * 255).astype(np.uint8))
+    assert np.array_equal(_as_image(pictures[1], scratch=True), _as_image(pictures[1]))
+    alone = [find_checkerboard_corners(p, (9, 6)) for p in pictures]
+    for p, want in zip(pictures[::-1], alone[::-1]):
+        assert np.array_equal(find_checkerboard_corners(p, (9, 6)), want)
+    results = {}
+
+    def search(k):
+        results[k] = [find_checkerboard_corners(pictures[(k + i) % 3], (9, 6)) for i in range(6)]
+
+    threads = [threading.Thread(target=search, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k in range(3):
+        for i, got in enumerate(results[k]):
+            assert np.array_equal(got, alone[(k + i) % 3])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from scipy import ndimage
 
@@ -10,10 +12,17 @@ from .._validate import as_float_array
 __all__: list[str] = []
 
 
-def _as_image(image) -> np.ndarray:
-    """A 2-D grey image as float; integer images are scaled by their dtype's maximum to [0, 1]."""
+def _as_image(image, scratch=False) -> np.ndarray:
+    """A 2-D grey image as float; integer images are scaled by their dtype's maximum to [0, 1].
+
+    With ``scratch=True`` an integer image is converted into the ``"image"`` buffer of
+    :func:`_scratch` (for a caller that uses the result only until it returns).
+    """
     raw = np.asarray(image) if not isinstance(image, np.ndarray) else image
     integer = np.issubdtype(raw.dtype, np.integer)
+    if integer and scratch and raw.ndim == 2 and min(raw.shape) >= 8:
+        # The same division of the same float64 values as below, into a reused buffer.
+        return np.divide(raw, float(np.iinfo(raw.dtype).max), out=_scratch("image", raw.shape, np.float64))
     # An integer picture cannot hold NaN or inf: the finiteness pass over a float64 copy
     # of every pixel is skipped, and the scaling is done in place on that fresh copy.
     img = as_float_array(raw, "image", finite=not integer)
@@ -25,6 +34,34 @@ def _as_image(image) -> np.ndarray:
     if integer:
         img /= float(np.iinfo(raw.dtype).max)
     return img
+
+
+#: Largest buffer :func:`_scratch` keeps between calls, bytes: a 640 x 480 picture in
+#: float64 and the pyramid level of any picture fit; larger arrays are allocated afresh
+#: each time rather than held on to.
+SCRATCH_MAX_BYTES = 1 << 22
+_SCRATCH = threading.local()
+
+
+def _scratch(name, shape, dtype=np.float32):
+    """An uninitialised array of ``shape`` and ``dtype`` that the detector reuses from call to call.
+
+    Freshly allocated memory costs a page fault per 4 kB at its first write (about
+    2.5 us each where this was measured), and the allocator hands the full-size
+    arrays of a search back to the system when the call frees them, so that the next
+    call pays again: some 1200 faults, 3 ms of a 26 ms search at 640 x 480. A buffer
+    kept here (up to ``SCRATCH_MAX_BYTES``) is faulted in once. There is one buffer per
+    ``name`` and thread (searches in several threads do not share them), replaced when
+    the shape or type changes; the caller must be done with the array before the same
+    ``name`` is asked for again.
+    """
+    if int(np.prod(shape)) * np.dtype(dtype).itemsize > SCRATCH_MAX_BYTES:
+        return np.empty(shape, dtype)
+    pool = _SCRATCH.__dict__
+    a = pool.get(name)
+    if a is None or a.shape != tuple(shape) or a.dtype != dtype:
+        a = pool[name] = np.empty(shape, dtype)
+    return a
 
 
 def _sample(img, xi, order=1, prefiltered=False):

@@ -12,7 +12,7 @@ from scipy import ndimage
 from skimage.feature import hessian_matrix
 
 from .._validate import as_positive_scalar
-from ._image import _as_image, _block_mean
+from ._image import _as_image, _block_mean, _scratch
 
 __all__ = ["saddle_response"]
 
@@ -233,14 +233,16 @@ def _symmetry(v):
 def _normalise(level, sigma=SMOOTH_SIGMA):
     """Local contrast normalisation of a pyramid level (``NORMALISE_FRACTION``), then ``sigma`` smoothing.
 
-    Returns a float32 array of the level's shape.
+    Returns a float32 array of the level's shape: the ``"level"`` buffer of
+    :func:`._image._scratch`, valid until the next call.
     """
     s = max(NORMALISE_MIN_SIGMA, NORMALISE_FRACTION * max(level.shape))
     # Single precision is plenty here and halves the traffic. Two full-size buffers are
-    # worked on in place throughout: fresh full-size temporaries cost page faults as well
-    # as passes.
-    dev = level.astype(np.float32)
-    work = _wide_blur(dev, s)
+    # worked on in place throughout, both kept from call to call: fresh full-size
+    # temporaries cost page faults as well as passes.
+    dev = _scratch("level", level.shape)
+    np.copyto(dev, level, casting="same_kind")
+    work = _wide_blur(dev, s, out=_scratch("work", level.shape))
     # The elementwise steps a chunk of rows at a time, so that each chunk's several
     # passes run in cache.
     for c in _row_chunks(dev.shape):
@@ -275,15 +277,24 @@ def _gaussian(img, sigma, work):
     w = np.exp(-0.5 * (np.arange(r + 1) / sigma) ** 2)
     w = (w / (2 * w.sum() - w[0])).astype(img.dtype)
     ndimage.gaussian_filter1d(img, sigma, axis=1, mode="nearest", truncate=3.0, output=work)
-    H = img.shape[0]
+    H, W = img.shape
     rows = np.clip(np.arange(-r, H + r), 0, H - 1)
-    for c in _row_chunks(img.shape):
+    chunks = _row_chunks(img.shape)
+    step = chunks[0].stop
+    for c in chunks:
         o = img[c]
         n = len(o)
-        block = work[rows[c.start : c.start + n + 2 * r]]  # the chunk's rows and r more on each side
+        # The chunk's rows and r more on each side: a view of ``work`` inside the image, a
+        # copy with the edge rows repeated at its top and bottom.
+        if c.start >= r and c.start + n + r <= H:
+            block = work[c.start - r : c.start + n + r]
+        else:
+            near = rows[c.start : c.start + n + 2 * r]
+            block = np.take(work, near, axis=0, out=_scratch("rows", (step + 2 * r, W), img.dtype)[: n + 2 * r])
+        pair = _scratch("chunk", (step, W), img.dtype)[:n]
         np.multiply(block[r : r + n], w[0], out=o)
         for k in range(1, r + 1):
-            pair = block[r - k : r - k + n] + block[r + k : r + k + n]
+            np.add(block[r - k : r - k + n], block[r + k : r + k + n], out=pair)
             pair *= w[k]
             o += pair
     return img
@@ -302,8 +313,10 @@ def _wide_blur(img, s, out=None):
     # Columns first, on the small array: gathers along the last axis are the slow ones,
     # so that pass gathers rows of the transposed small array (the same sums, about half
     # the time) and is transposed back.
-    cols = _upsample_linear(np.ascontiguousarray(small.T), W, b, 0)
-    return _upsample_linear(np.ascontiguousarray(cols.T), H, b, 0, out)
+    cols = _upsample_linear(np.ascontiguousarray(small.T), W, b, 0, _scratch("upsampled", (W, small.shape[0])))
+    back = _scratch("upsampled.T", cols.shape[::-1])
+    np.copyto(back, cols.T)
+    return _upsample_linear(back, H, b, 0, out)
 
 
 def _block_mean_edge(img, b):
@@ -353,11 +366,16 @@ def _upsample_linear(a, n, b, axis, out=None):
         return out
     d = np.diff(a, axis=axis)  # a[x0 + 1] - a[x0] for every x0 <= m - 2
     rows = max(1, _CHUNK // out.shape[1])
+    if axis == 0:
+        below = _scratch("upsampling", (rows, out.shape[1]), a.dtype)
     for r in range(0, out.shape[0], rows):
         sl = slice(r, r + rows)
         if axis == 0:
-            np.multiply(d[x0[sl]], fx[sl, None], out=out[sl])
-            out[sl] += a[x0[sl]]
+            # d[x0] fx + a[x0], the gathers into the output and a kept buffer.
+            o = out[sl]
+            np.take(d, x0[sl], axis=0, out=o)
+            o *= fx[sl, None]
+            o += np.take(a, x0[sl], axis=0, out=below[: len(o)])
         else:
             np.multiply(d[sl][:, x0], fx, out=out[sl])
             out[sl] += a[sl][:, x0]
@@ -369,21 +387,25 @@ def _saddles(smooth):
 
     Computed a chunk of rows at a time (each chunk's passes run in cache), the
     operations in the order of the plain expressions ``Hrc * Hrc - Hrr * Hcc``; zero on
-    the border, where a difference lacks a neighbour.
+    the border, where a difference lacks a neighbour. The result is the ``"saddles"``
+    buffer of :func:`._image._scratch`, valid until the next call.
     """
     s = smooth
-    R = np.empty_like(s)
+    R = _scratch("saddles", s.shape, s.dtype)
     R[0], R[-1], R[:, 0], R[:, -1] = 0, 0, 0, 0
-    H = s.shape[0]
-    for c in _row_chunks(s.shape):
+    H, W = s.shape
+    chunks = _row_chunks(s.shape)
+    step = chunks[0].stop
+    for c in chunks:
         a, b = max(c.start, 1), min(c.stop, H - 1)
         if a >= b:
             continue
         up, mid, down = s[a - 1 : b - 1], s[a:b], s[a + 1 : b + 1]
-        A = np.multiply(mid, -2)  # Hrr = s[r+1] - 2 s[r] + s[r-1], then Hrr * Hcc
+        # Hrr = s[r+1] - 2 s[r] + s[r-1], then Hrr * Hcc; Hcc on the inner columns.
+        A = np.multiply(mid, -2, out=_scratch("chunk", (step, W), s.dtype)[: b - a])
         A += down
         A += up
-        B = np.multiply(mid[:, 1:-1], -2)  # Hcc on the inner columns
+        B = np.multiply(mid[:, 1:-1], -2, out=_scratch("inner chunk", (step, W - 2), s.dtype)[: b - a])
         B += mid[:, 2:]
         B += mid[:, :-2]
         A[:, 1:-1] *= B
@@ -398,34 +420,40 @@ def _saddles(smooth):
     return R
 
 
-def _max_filter(R, r):
+def _max_filter(R, r, out=None, work=None):
     """The maximum of ``R >= 0`` over ``(2 r + 1)^2`` squares (zero outside), by shifted slices.
 
     The same as ``ndimage.maximum_filter(R, 2 * r + 1, mode="constant")``, about three
-    times faster for the small radius used here.
+    times faster for the small radius used here. ``out`` and ``work``, arrays of
+    ``R``'s shape and type, take the result and the pass along the columns (fresh ones
+    if not given).
     """
-    out = R
-    for axis in (0, 1):
-        acc = out.copy()
-        a, b = np.moveaxis(acc, axis, 0), np.moveaxis(out, axis, 0)
+    src = R
+    for axis, acc in ((0, np.empty_like(R) if work is None else work), (1, np.empty_like(R) if out is None else out)):
+        np.copyto(acc, src)
+        a, b = np.moveaxis(acc, axis, 0), np.moveaxis(src, axis, 0)
         for k in range(1, r + 1):
             np.maximum(a[k:], b[:-k], out=a[k:])
             np.maximum(a[:-k], b[k:], out=a[:-k])
-        out = acc
-    return out
+        src = acc
+    return src
 
 
 def _peaks(R, r):
     """``(R == _max_filter(R, r)) & (R > 0)``, a chunk of rows at a time (with ``r`` rows more on each side
-    for the filter), so that no full-size copy of ``R`` is made."""
-    H = R.shape[0]
-    peak = np.empty(R.shape, bool)
-    for c in _row_chunks(R.shape):
+    for the filter), so that no full-size copy of ``R`` is made. The result is the ``"peaks"`` buffer
+    of :func:`._image._scratch`, valid until the next call."""
+    H, W = R.shape
+    peak = _scratch("peaks", R.shape, bool)
+    chunks = _row_chunks(R.shape)
+    size = (chunks[0].stop + 2 * r, W)
+    for c in chunks:
         lo, hi = max(c.start - r, 0), min(c.stop + r, H)
         Rc = R[c]
-        M = _max_filter(R[lo:hi], r)[c.start - lo : c.start - lo + len(Rc)]
+        out, work = _scratch("maxima", size, R.dtype)[: hi - lo], _scratch("column maxima", size, R.dtype)[: hi - lo]
+        M = _max_filter(R[lo:hi], r, out, work)[c.start - lo : c.start - lo + len(Rc)]
         np.equal(Rc, M, out=peak[c])
-        peak[c] &= Rc > 0
+        peak[c] &= np.greater(Rc, 0, out=_scratch("positive", size, bool)[: len(Rc)])
     return peak
 
 

@@ -166,7 +166,7 @@ def find_checkerboard_corners(
     >>> xi.shape, bool(np.abs(xi - cam.project(checkerboard((9, 6)))).max() < 0.1)
     ((54, 2), True)
     """
-    img = _as_image(image)
+    img = _as_image(image, scratch=True)  # used only within this call
     cols, rows = as_int_pair(inner_corners, "inner_corners", "(cols, rows)", 2)
     partial = as_bool(partial, "partial")
     opts = _options(img, mask, sigma, window, refine, refine_sigma, max_seeds)
