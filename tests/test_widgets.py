@@ -259,6 +259,63 @@ def test_png_encoder_round_trips_through_pillow(alpha):
         widgets._encode_png(rgba[..., :3])
 
 
+IMAGES = [ApertureExplorer, DistortionExplorer, SensorExplorer, BayerExplorer]
+
+
+@pytest.mark.parametrize("cls", IMAGES, ids=lambda c: c.__name__)
+def test_live_images_are_copied_pixel_for_pixel(cls):
+    """The live frame copies its images by index maps: the same pixels as matplotlib drawing them, after every move."""
+    from matplotlib.image import AxesImage
+
+    ex, ref = cls(), cls()
+    ex.widget, ref.widget  # noqa: B018
+    ref._live._blit_image = lambda artist, renderer: False  # matplotlib draws every image
+    for change, _, _ in MOVES[cls] + MOVES[cls][::-1]:
+        ex.update(**change)
+        ref.update(**change)
+        np.testing.assert_array_equal(np.asarray(ex.fig.canvas.buffer_rgba()), np.asarray(ref.fig.canvas.buffer_rgba()))
+    images = [a for a in ex.artists.values() if isinstance(a, AxesImage)]
+    assert images and all(ex._live._maps[id(a)][1] is not None for a in images), "each image copied by its map"
+
+
+@pytest.mark.parametrize("origin", ["upper", "lower"])
+def test_live_frame_image_maps_against_matplotlib(origin):
+    """Index maps of images placed at fractional extents, either origin; the cases that must fall back to drawing."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from camcourse.widgets._base import _LiveFrame
+
+    rng = np.random.default_rng(2)
+    fig = Figure(figsize=(3.1, 2.3), dpi=77)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes([0.07, 0.11, 0.8, 0.77])
+    ax.set_xlim(-0.3, 9.6)
+    ax.set_ylim(-1.2, 7.3)
+    nearest = {"interpolation": "nearest", "interpolation_stage": "data", "origin": origin}
+    grey = ax.imshow(rng.random((7, 9)), cmap="viridis", vmin=0.1, vmax=0.9, extent=(0.2, 8.7, 0.4, 6.1), **nearest)
+    colour = ax.imshow(rng.integers(0, 256, (5, 4, 4), dtype=np.uint8), extent=(6.3, 9.1, -0.9, 2.2), **nearest)
+    colour.get_array()[..., 3] = 255
+    smooth = ax.imshow(rng.random((4, 4)), interpolation="bilinear", extent=(0.5, 2.5, 4.5, 7.0))
+    (line,) = ax.plot([0, 9], [0, 7], lw=3)
+    live = _LiveFrame(fig, [grey, colour, smooth, line])
+    for step in range(3):
+        grey.set_data(rng.random((7, 9)) * 1.2 - 0.1)  # under and over the norm too
+        live.render()
+        frame = np.asarray(fig.canvas.buffer_rgba()).copy()
+        fig.canvas.draw()
+        np.testing.assert_array_equal(frame, np.asarray(fig.canvas.buffer_rgba()), err_msg=f"step {step}")
+    assert live._maps[id(grey)][1] is not None and live._maps[id(colour)][1] is not None
+    assert id(smooth) not in live._maps, "a resampled image is drawn by matplotlib"
+    # A transparent pixel: drawn by matplotlib, still the same picture.
+    data = colour.get_array().copy()
+    data[1, 1, 3] = 0
+    colour.set_data(data)
+    live.render()
+    frame = np.asarray(fig.canvas.buffer_rgba()).copy()
+    fig.canvas.draw()
+    np.testing.assert_array_equal(frame, np.asarray(fig.canvas.buffer_rgba()))
+
+
 def test_static_figure_is_complete_after_live_updates():
     """``explorer.fig`` shown on its own (the notebooks' static copy) is a full drawing with every artist."""
     ex = SensorExplorer()

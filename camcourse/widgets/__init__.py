@@ -65,6 +65,12 @@ rebuilding the page's output. So an update of a live explorer:
   explorers keep them fixed while a slider moves (the Bayer zoom magnifies
   its crop within a fixed frame); fixed texts sit below the moving lines
   (zorder 1) and moving labels are glyph markers, made once;
+- copies its images rather than drawing them: an opaque image shown
+  nearest-neighbour puts each data pixel's colour on the screen pixels
+  that matplotlib assigns to it, and that assignment, found once per
+  placement by drawing an image whose colours number its pixels, is a row
+  and a column index per screen pixel (``_LiveFrame._blit_image``: the
+  same pixels, tests/test_widgets.py; 0.2-0.4 ms instead of 2-5 ms of drawing);
 - leaves out the readouts: the figure texts among ``explorer.artists``
   (the numbers that change on every update, which FreeType would lay out
   and render glyph by glyph on each redraw) are shown as HTML beside the

@@ -24,6 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
+from matplotlib.image import AxesImage
 from matplotlib.text import Text
 
 from .._validate import as_int_in_range, as_scalar_in_range, as_vector
@@ -232,6 +233,7 @@ class _LiveFrame:
         self._ids = {id(a) for a in self.dynamic}
         self._key = self._background = None
         self._order = []
+        self._maps = {}  # id(image) -> (placement, index map or None): see _blit_image
         self.full_renders = 0
 
     def invalidate(self):
@@ -252,13 +254,93 @@ class _LiveFrame:
                     a.set_visible(vis)
             self._background = canvas.copy_from_bbox(self.fig.bbox)
             self._key = key
+            self._maps = {}
             self.full_renders += 1
         else:
             canvas.restore_region(self._background)
         renderer = canvas.get_renderer()
         for artist in self._order:
-            artist.draw(renderer)  # draw() itself skips an invisible artist
+            if not self._blit_image(artist, renderer):
+                artist.draw(renderer)  # draw() itself skips an invisible artist
         self.fig.stale = False
+
+    # --- images: nearest-neighbour pictures copied by index maps ---------------------
+    def _blit_image(self, artist, renderer):
+        """Copy an opaque nearest-neighbour image's pixels into the buffer; False to draw it as usual.
+
+        matplotlib draws such an image by resampling its data to the screen
+        and compositing it, 2-5 ms for an explorer's picture; an opaque pixel
+        over the background is its own colour, so the same pixels are those of
+        the data's RGBA bytes at the screen pixels' source rows and columns.
+        Those are found once per placement (:meth:`_index_map`): matplotlib
+        draws an image whose colours encode each pixel's index.
+        """
+        if not isinstance(artist, AxesImage) or not artist.get_visible():
+            return False
+        rgba = _opaque_rgba(artist)
+        if rgba is None:
+            return False
+        place = (rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
+        entry = self._maps.get(id(artist))
+        if entry is None or entry[0] != place:
+            entry = self._maps[id(artist)] = (place, self._index_map(artist, renderer, rgba))
+        index = entry[1]
+        if index is None:
+            return False
+        (r0, r1, c0, c1), rows, cols = index
+        screen = np.asarray(self.fig.canvas.buffer_rgba()).view(np.uint32)[..., 0]
+        screen[r0:r1, c0:c1] = np.ascontiguousarray(rgba).view(np.uint32)[..., 0].take(rows, 0).take(cols, 1)
+        return True
+
+    def _index_map(self, artist, renderer, rgba):
+        """Where matplotlib puts each data pixel of ``artist``: (screen box, source rows, source columns), or None.
+
+        None (draw as usual) unless the image covers a screen rectangle whole,
+        pixel by pixel from one data row and one data column each (an
+        axis-aligned nearest-neighbour image), and copying ``rgba`` by that
+        map gives matplotlib's own drawing of it.
+        """
+        h, w = rgba.shape[:2]
+        if h * w >= 1 << 24:  # more pixels than 24 bits of colour can number
+            return None
+        data = artist.get_array()
+        screen = np.asarray(self.fig.canvas.buffer_rgba())
+        kept = screen.copy()
+        code = np.arange(h * w, dtype=np.uint32).reshape(h, w)
+        coded = np.empty((h, w, 4), np.uint8)
+        for ch in range(3):
+            coded[..., ch] = (code >> (8 * ch)) & 255
+        coded[..., 3] = 255
+        try:
+            screen[...] = 0
+            artist.set_data(coded)
+            artist.draw(renderer)
+            drawn = screen.copy()
+            screen[...] = 0
+            artist.set_data(data)
+            artist.draw(renderer)
+            truth = screen.copy()
+        finally:
+            screen[...] = kept
+            artist.set_data(data)
+        alpha = drawn[..., 3]
+        covered = alpha == 255
+        if not covered.any() or not np.all(covered | (alpha == 0)):
+            return None
+        rs, cs = np.flatnonzero(covered.any(axis=1)), np.flatnonzero(covered.any(axis=0))
+        r0, r1, c0, c1 = rs[0], rs[-1] + 1, cs[0], cs[-1] + 1
+        if not covered[r0:r1, c0:c1].all():
+            return None
+        box = drawn[r0:r1, c0:c1, :3].astype(np.int64)
+        index = box[..., 0] | (box[..., 1] << 8) | (box[..., 2] << 16)
+        rows, cols = index[:, 0] // w, index[0, :] % w
+        if index.max() >= h * w or not np.array_equal(index, rows[:, None] * w + cols[None, :]):
+            return None
+        copied = np.zeros_like(truth)
+        copied[r0:r1, c0:c1] = np.ascontiguousarray(rgba)[rows][:, cols]
+        if not np.array_equal(copied, truth):
+            return None
+        return (r0, r1, c0, c1), rows, cols
 
     def _raised(self, parent, renderer):
         """``parent``'s children drawn per frame, in draw order: the dynamic ones and the fixed ones above them."""
@@ -297,6 +379,28 @@ class _LiveFrame:
         if artist.get_clip_on() and artist.get_clip_box() is not None:
             return artist.get_clip_box()
         return None
+
+
+def _opaque_rgba(artist):
+    """The (h, w, 4) uint8 RGBA pixels an image artist shows, if it is drawn nearest-neighbour and opaque; else None.
+
+    Its data as uint8 RGBA, or a 2-D float array mapped by its norm and
+    colormap (what matplotlib does to the resampled data, at the "data"
+    stage); without an alpha of its own, and every pixel opaque.
+    """
+    if artist.get_interpolation() != "nearest" or artist.get_alpha() is not None:
+        return None
+    data = artist.get_array()
+    if data is None or np.ma.getmask(data) is not np.ma.nomask and np.ma.getmask(data).any():
+        return None
+    data = np.ma.getdata(data)
+    if data.ndim == 3 and data.shape[2] == 4 and data.dtype == np.uint8:
+        rgba = data
+    elif data.ndim == 2 and data.dtype.kind == "f" and artist.get_interpolation_stage() == "data":
+        rgba = artist.to_rgba(data, bytes=True)
+    else:
+        return None
+    return rgba if (rgba[..., 3] == 255).all() else None
 
 
 def _image_bytes(image):
