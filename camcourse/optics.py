@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import fft as sfft
 from scipy import ndimage, signal, special
 
 from ._validate import (
@@ -103,6 +104,8 @@ _AIRY_FACTOR = 2.0 * _J1_FIRST_ZERO / np.pi
 # Kernel side from which ``defocus`` uses FFT instead of direct convolution
 # (measured on a 512 x 512 image: equal at 9 pixels, FFT 15x faster at 41).
 _FFT_MIN_SIDE = 9
+# Kernels at least this wide are applied from _DepthLayers' kept spectra (narrower ones directly).
+_SPECTRAL_MIN_SIDE = 5
 
 
 def _out(x: ArrayLike) -> float | NDArray[np.float64]:
@@ -569,13 +572,14 @@ def pillbox_kernel(diameter: float) -> NDArray[np.float64]:
     # row and column reach them).
     lo = np.arange(half + 1) - 0.5
     hi = lo + 1.0
-
-    def signed(a, b):
-        return np.sign(a) * np.sign(b) * _disc_corner_area(np.abs(a), np.abs(b), r)
-
-    Y0, X0 = lo[:, None], lo[None, :]
-    Y1, X1 = hi[:, None], hi[None, :]
-    quad = signed(X1, Y1) - signed(X0, Y1) - signed(X1, Y0) + signed(X0, Y0)
+    # The four corners of every pixel in one call (the explorers build kernels on
+    # every slider move): corner[a, b] is at column edge (lo, hi)[a], row edge (lo, hi)[b].
+    edges = np.stack([lo, hi])
+    shape = (2, 2, half + 1, half + 1)
+    x = np.broadcast_to(edges[:, None, None, :], shape).copy()
+    y = np.broadcast_to(edges[None, :, :, None], shape).copy()
+    corner = np.sign(x) * np.sign(y) * _disc_corner_area(np.abs(x), np.abs(y), r)
+    quad = corner[1, 1] - corner[0, 1] - corner[1, 0] + corner[0, 0]
     # Whole pixels inside or outside the disc get exact 1 and 0 (no rounding residue).
     near2 = np.maximum(lo, 0.0)[:, None] ** 2 + np.maximum(lo, 0.0)[None, :] ** 2
     far2 = hi[:, None] ** 2 + hi[None, :] ** 2
@@ -724,23 +728,131 @@ def blur_by_depth(
     diameters = np.atleast_1d(circle_of_confusion(f, n, focus_distance, levels)) / pitch
     work = img.astype(np.float64, copy=False)
     planes = work[..., None] if work.ndim == 2 else work
-    colour = np.zeros(planes.shape)
-    alpha = np.zeros(img.shape[:2])
-    for level, diam in zip(levels[::-1], diameters[::-1]):  # far to near
-        mask = (z == level).astype(float)
-        # The layer's premultiplied channels and its coverage blurred together, with
-        # one kernel (the explorers redraw all layers on every slider move).
-        blurred = _convolve_channels(
-            np.concatenate([planes * mask[..., None], mask[..., None]], axis=-1), pillbox_kernel(diam)
-        )
-        a = np.clip(blurred[..., -1], 0.0, 1.0)
+    # Each layer's premultiplied channels and its coverage blurred together, with one kernel.
+    blurred = (
+        _convolve_channels(_layer_stack(planes, z == level), pillbox_kernel(diam))
+        for level, diam in zip(levels[::-1], diameters[::-1])  # far to near
+    )
+    colour = _composite(blurred, planes.shape)
+    return colour[..., 0] if work.ndim == 2 else colour
+
+
+def _layer_stack(planes, where):
+    """A layer's premultiplied channels and its coverage, (H, W, C + 1), for one convolution."""
+    mask = where.astype(float)
+    return np.concatenate([planes * mask[..., None], mask[..., None]], axis=-1)
+
+
+def _composite(blurred, shape):
+    """Premultiplied "over" of blurred layer stacks given far to near, divided by the total coverage."""
+    colour = np.zeros(shape)
+    alpha = np.zeros(shape[:2])
+    for layer in blurred:
+        a = np.clip(layer[..., -1], 0.0, 1.0)
         keep = 1.0 - a
-        colour = blurred[..., :-1] + keep[..., None] * colour
+        colour = layer[..., :-1] + keep[..., None] * colour
         alpha = a + keep * alpha
     # Every pixel belongs to some layer, whose own blurred coverage there is > 0,
     # so alpha is strictly positive; dividing restores full opacity at occlusions.
     colour /= alpha[..., None]
-    return colour[..., 0] if work.ndim == 2 else colour
+    return colour
+
+
+class _DepthLayers:
+    """:func:`blur_by_depth` of one fixed scene for changing lens settings, from kept layer spectra.
+
+    Course machinery for the aperture explorer (§1.1), which blurs the same
+    bookshelf on every slider move: the layers, reflected at the borders by
+    ``max_diameter``'s kernel radius, are Fourier transformed once here, so that
+    a call transforms only each layer's pillbox kernel, multiplies and
+    transforms back (a third of the transforms; kernels narrower than
+    ``_SPECTRAL_MIN_SIDE`` are applied directly, as :func:`blur_by_depth`
+    does, which is quicker for them). The border handling is that of
+    :func:`defocus`: a kernel of half-width ``h <= P`` (the padding) reads the
+    padded layer only within ``h`` of the image, where the padding by ``P``
+    equals the padding by ``h``, and the circular convolution on the padded
+    grid never wraps into that region. So the result is :func:`blur_by_depth`'s
+    (tests/test_optics.py) up to FFT rounding, about 1e-15; wider kernels take
+    :func:`blur_by_depth`'s own convolution.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array
+        Sharp image.
+    depth : (H, W) array, > 0, may be inf
+        Object distance of each pixel; its distinct values are the layers.
+    max_diameter : float, >= 0
+        Widest blur circle, pixels, served from the kept spectra.
+    max_layers : int, optional
+        As for :func:`blur_by_depth`.
+    """
+
+    def __init__(self, image, depth, max_diameter, *, max_layers=64):
+        img = as_float_array(image, "image")
+        if img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
+            raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
+        z = np.asarray(as_positive(depth, "depth", allow_inf=True))
+        if z.shape != img.shape[:2]:
+            raise ValueError(
+                f"depth must have shape {tuple(img.shape[:2])} (the image's rows and columns), got {tuple(z.shape)}"
+            )
+        self.levels = np.unique(z)
+        if self.levels.size > as_int_at_least(max_layers, 1, "max_layers"):
+            raise ValueError(
+                f"depth must have at most max_layers={max_layers} distinct values, got "
+                f"{self.levels.size}; quantize the depth map into layers first"
+            )
+        self.grey = img.ndim == 2
+        work = img.astype(np.float64, copy=False)
+        self.planes = work[..., None] if self.grey else work
+        self.pad = pillbox_kernel(max_diameter).shape[0] // 2
+        H, W = img.shape[:2]
+        P = self.pad
+        self.shape = tuple(sfft.next_fast_len(m + 2 * P, real=True) for m in (H, W))
+        # Per layer, near to far (np.unique's order): its stack in the image and the
+        # spectra of its padded channels, (layer, channel, row, column) for contiguous transforms.
+        self.stacks = [_layer_stack(self.planes, z == level) for level in self.levels]
+        padded = np.stack([np.pad(s, ((P, P), (P, P), (0, 0)), mode="symmetric") for s in self.stacks])
+        self.spectra = sfft.rfft2(np.ascontiguousarray(padded.transpose(0, 3, 1, 2)), s=self.shape)
+
+    def blur(self, focal_length, f_number, focus_distance, pixel_pitch, *, near=0.0, far=np.inf):
+        """:func:`blur_by_depth` of the scene with every depth clipped to [``near``, ``far``] first.
+
+        Layers that the clipping brings to one depth are one layer, as
+        :func:`blur_by_depth` of the clipped depth map sees them.
+        """
+        f = as_finite_scalar(focal_length, "focal_length")
+        n = as_finite_scalar(f_number, "f_number")
+        pitch = as_positive_scalar(pixel_pitch, "pixel_pitch")
+        clipped = np.clip(self.levels, near, far)
+        levels, group = np.unique(clipped, return_inverse=True)
+        diameters = np.atleast_1d(circle_of_confusion(f, n, focus_distance, levels)) / pitch
+        P = self.pad
+        H, W = self.planes.shape[:2]
+        blurred = []
+        for g, diam in enumerate(diameters):
+            members = np.flatnonzero(group == g)
+            k = pillbox_kernel(diam)
+            if _SPECTRAL_MIN_SIDE <= k.shape[0] <= 2 * P + 1:
+                # The kernel centred on the origin of the padded grid, wrapped around.
+                h = k.shape[0] // 2
+                wrapped = np.zeros(self.shape)
+                at, src = np.r_[0 : h + 1, -h:0], np.r_[h : 2 * h + 1, 0:h]
+                wrapped[np.ix_(at, at)] = k[np.ix_(src, src)]
+                spectra = self.spectra[members[0]] if members.size == 1 else self.spectra[members].sum(axis=0)
+                out = sfft.irfft2(spectra * sfft.rfft2(wrapped), s=self.shape)
+                blurred.append(out[:, P : P + H, P : P + W].transpose(1, 2, 0))
+            else:
+                stack = self._merged(members)
+                blurred.append(stack * k[0, 0] if k.shape == (1, 1) else _convolve_channels(stack, k))
+        colour = _composite(blurred[::-1], self.planes.shape)  # far to near
+        return colour[..., 0] if self.grey else colour
+
+    def _merged(self, members):
+        """The stack of the layers ``members`` as one (disjoint coverages: the sum is exact)."""
+        if members.size == 1:
+            return self.stacks[members[0]]
+        return np.sum([self.stacks[i] for i in members], axis=0)
 
 
 # --------------------------------------------------------------------------------------

@@ -681,3 +681,53 @@ def test_motion_blur_spreads_a_point_along_its_direction():
     np.testing.assert_array_equal(optics.motion_blur(img, 0.0), img)
     with pytest.raises(ValueError, match="length must be >= 0"):
         optics.motion_blur(img, -1.0)
+
+
+def _layered_reference(img, depth, f, n, s, pitch):
+    """Defocus by layers written out directly: per depth, far to near, ndimage's convolution and "over"."""
+    planes = img[..., None] if img.ndim == 2 else img
+    colour, alpha = np.zeros(planes.shape), np.zeros(depth.shape)
+    for level in np.unique(depth)[::-1]:
+        k = pillbox_kernel(circle_of_confusion(f, n, s, level) / pitch)
+        mask = (depth == level).astype(float)
+        blur = [ndimage.convolve(planes[..., c] * mask, k, mode="reflect") for c in range(planes.shape[2])]
+        cover = np.clip(ndimage.convolve(mask, k, mode="reflect"), 0, 1)
+        colour = np.stack(blur, axis=-1) + (1 - cover)[..., None] * colour
+        alpha = cover + (1 - cover) * alpha
+    out = colour / alpha[..., None]
+    return out[..., 0] if img.ndim == 2 else out
+
+
+@pytest.mark.parametrize("channels", [0, 3])
+def test_depth_layers_blur_is_blur_by_depth_of_the_clipped_depth(channels):
+    """The aperture explorer's kept-spectra blur: blur_by_depth of the clipped depth map, to FFT rounding.
+
+    Kernels of every kind: none (in focus), narrow (direct), wide (from the
+    kept spectra), wider than the padding (blur_by_depth's own route); and
+    clipping that merges layers into one.
+    """
+    rng = np.random.default_rng(11)
+    shape = (40, 56) + ((channels,) if channels else ())
+    img = rng.random(shape)
+    bands = np.array([400.0, 700.0, 1000.0, 1600.0, 3000.0, 8000.0, np.inf])
+    depth = bands[(np.arange(56)[None, :] // 8 + np.arange(40)[:, None] // 20) % bands.size]
+    layers = optics._DepthLayers(img, depth, max_diameter=9.0)
+    f, s, pitch = 50.0, 1000.0, 0.02
+    seen = set()
+    for n, near, far in [
+        (2.0, 0.0, np.inf),
+        (1.4, 0.0, np.inf),
+        (4.0, 600.0, 2500.0),
+        (8.0, 1000.0, 1000.0),
+        (16.0, 0.0, 5e3),
+        (32.0, 0.0, np.inf),
+    ]:
+        got = layers.blur(f, n, s, pitch, near=near, far=far)
+        clipped = np.clip(depth, near, far)
+        np.testing.assert_allclose(got, blur_by_depth(img, clipped, f, n, s, pitch), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got, _layered_reference(img, clipped, f, n, s, pitch), rtol=0, atol=1e-12)
+        sides = {pillbox_kernel(d).shape[0] for d in circle_of_confusion(f, n, s, np.unique(clipped)) / pitch}
+        seen |= {"none" if k == 1 else "direct" if k < 5 else "spectral" if k <= 9 else "wide" for k in sides}
+    assert seen == {"none", "direct", "spectral", "wide"}, seen
+    with pytest.raises(ValueError, match="depth must have shape"):
+        optics._DepthLayers(img, depth[:, :-1], 9.0)

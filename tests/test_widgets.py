@@ -468,6 +468,25 @@ def test_aperture_stopping_down_sharpens_the_scene():
     np.testing.assert_allclose(np.asarray(ex.values["image"])[at_focus][:10], ex.scene[at_focus][:10], atol=0.35)
 
 
+def test_aperture_image_is_blur_by_depth_of_the_capped_depths():
+    """The picture is blur_by_depth of the scene, every depth clipped to where the blur reaches 32 pixels."""
+    from camcourse import optics
+
+    ex = ApertureExplorer()
+    for change in (
+        {"f_number": 1.4},
+        {"f_number": 4.0},
+        {"focal_length": 135.0, "focus_distance": 300.0},
+        {"f_number": 32.0},
+    ):
+        p = ex.update(**change).params
+        f, n, s = p["focal_length"], p["f_number"], p["focus_distance"]
+        pitch = p["sensor_width"] / ex.scene.shape[1]
+        near, far = optics.depth_of_field(f, n, s, 32 * pitch)
+        expected = optics.blur_by_depth(ex.scene, np.clip(ex.depth, near, far), f, n, s, pitch)
+        np.testing.assert_allclose(ex.values["image"], expected, rtol=0, atol=1e-12)
+
+
 def test_aperture_extreme_settings_stay_finite():
     ex = ApertureExplorer().update(focal_length=135.0, f_number=1.4, focus_distance=300.0)
     assert np.all(np.isfinite(ex.values["image"]))
@@ -837,7 +856,7 @@ def test_failed_computation_leaves_the_explorer_unchanged(monkeypatch):
 
     from camcourse import optics
 
-    monkeypatch.setattr(optics, "blur_by_depth", broken)
+    monkeypatch.setattr(optics._DepthLayers, "blur", broken)
     with pytest.raises(RuntimeError, match="simulated failure"):
         ex.update(f_number=8.0)
     assert ex.params["f_number"] == 4.0 and ex.values is values

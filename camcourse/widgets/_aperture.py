@@ -121,6 +121,8 @@ class ApertureExplorer(Explorer):
 
     def _build(self):
         self.scene, self.depth, self.layer_depths, self.focus_book = self._shelf()
+        # The scene is fixed: its layers are transformed once, and each update blurs them from that.
+        self._layers = optics._DepthLayers(self.scene, self.depth, self._MAX_BLUR_PX)
         self.curve_depths = np.geomspace(*self._DEPTH_RANGE, 240)
         fig = self.fig
         ax = fig.add_axes([0.08, 0.12, 0.46, 0.58])
@@ -201,8 +203,8 @@ class ApertureExplorer(Explorer):
         # beyond the depths where the blur reaches that size (the limits of
         # depth_of_field for that "acceptable" circle) as if they were there.
         near_cap, far_cap = optics.depth_of_field(f, n, s, self._MAX_BLUR_PX * pitch)
-        depth = np.clip(self.depth, near_cap, far_cap)
-        self.values["image"] = optics.blur_by_depth(self.scene, depth, f, n, s, pitch)
+        # blur_by_depth of the depth map clipped to [near_cap, far_cap].
+        self.values["image"] = self._layers.blur(f, n, s, pitch, near=near_cap, far=far_cap)
         self.values["layer_blur_px"] = self.values["layer_coc"] / pitch
 
     def _render(self):
