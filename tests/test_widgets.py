@@ -714,6 +714,37 @@ def test_calibration_planar_target_fails_visibly():
     assert ex.artists["error"].get_text() == "" and ex.values["result"] is not None
 
 
+def test_calibration_moves_refine_from_the_previous_fit_to_the_same_optimum():
+    """A slider move starts the refinement at the last fit: fewer iterations, the same optimum within the tolerances.
+
+    Each fit is compared with a fresh explorer's (refined from the linear
+    camera) and with a fit converged far tighter: the warm start must be as
+    close to the latter as the cold one is.
+    """
+    from camcourse import calibration
+
+    ex = CalibrationExplorer(noise=1.0, n_points=60)
+    warm_its, cold_its = [], []
+    for change in [{"noise": x} for x in (1.05, 1.1, 1.05, 2.0, 0.3)] + [{"n_points": 40}, {"noise": 0.0}]:
+        res = ex.update(**change).values["result"]
+        cold = CalibrationExplorer(**ex.params).values["result"]
+        warm_its.append(res.iterations)
+        cold_its.append(cold.iterations)
+        W, xi = ex.values["W"], ex.values["xi"]
+        tight = calibration.calibrate(
+            W, xi, initial=cold.camera, ftol=1e-16, xtol=1e-14, gtol=1e-14, max_iterations=400, strict=False
+        ).camera.to_vector()
+        off_warm = np.abs(res.camera.to_vector() - tight)
+        off_cold = np.abs(cold.camera.to_vector() - tight)
+        assert np.all(off_warm <= np.maximum(3 * off_cold, 1e-9 + 1e-6 * np.abs(tight))), (change, off_warm, off_cold)
+        assert res.rms == pytest.approx(cold.rms, rel=1e-9, abs=1e-9)  # abs: the exact fit (noise 0)
+        np.testing.assert_allclose(res.std, cold.std, rtol=1e-4, atol=1e-8)
+    assert sum(warm_its) < 0.75 * sum(cold_its), (warm_its, cold_its)
+    # Another target: refined from its own linear camera, as a fresh explorer is.
+    res = ex.update(target="planar").update(target="3-D").values["result"]
+    assert res.iterations == CalibrationExplorer(**ex.params).values["result"].iterations
+
+
 def test_calibration_is_seeded():
     a = CalibrationExplorer(noise=1.0, seed=7).values["xi"]
     b = CalibrationExplorer(noise=1.0, seed=7).values["xi"]

@@ -37,7 +37,9 @@ class CalibrationExplorer(Explorer):
     refines all twelve parameters with their standard deviations. A planar
     target makes the single-view problem degenerate (§2.2, Setup): the
     :class:`~camcourse.DegenerateConfigurationError` is caught and its message
-    drawn in the figure.
+    drawn in the figure. After a move of the noise or points slider the
+    refinement starts from the previous fit of the same target, which
+    reaches the same optimum (to the solver's tolerances) in fewer iterations.
 
     Parameters
     ----------
@@ -140,11 +142,35 @@ class CalibrationExplorer(Explorer):
         try:
             v["linear"] = calibration.linear_calibration(W, xi)
             v["rms_linear"] = calibration.reprojection_error(v["linear"], W, xi) ** 0.5
-            v["result"] = calibration.calibrate(W, xi, initial=v["linear"])
+            v["result"] = self._refine(W, xi, v["linear"])
             v["rms"], v["std"] = v["result"].rms, np.asarray(v["result"].std)
         except (DegenerateConfigurationError, calibration.ConvergenceError) as exc:
             v["error"] = f"{type(exc).__name__}: {exc}"
         self.values = v
+
+    def _refine(self, W, xi, linear):
+        """:func:`~camcourse.calibration.calibrate` from the previous fit of this target, else from ``linear``.
+
+        A slider move changes the noise or the subset a little, so the last
+        optimum (same target and seed) is a closer start than the linear
+        camera, whose zero distortion is far off: about half the
+        Levenberg-Marquardt iterations, to the same optimum within the
+        solver's tolerances (as close to a fit converged far tighter as the
+        fit from ``linear`` is, tests/test_widgets.py). A start that fails
+        falls back to ``linear``.
+        """
+        key = (self.params["target"], self.params["seed"])
+        previous = self.values.get("result") if getattr(self, "_fitted", None) == key else None
+        result = None
+        if previous is not None:
+            try:
+                result = calibration.calibrate(W, xi, initial=previous.camera)
+            except (ValueError, DegenerateConfigurationError, calibration.ConvergenceError):
+                result = None
+        if result is None:
+            result = calibration.calibrate(W, xi, initial=linear)
+        self._fitted = key
+        return result
 
     def _render(self):
         p, v, a = self.params, self.values, self.artists
