@@ -262,6 +262,11 @@ def test_png_encoder_round_trips_through_pillow(alpha):
 IMAGES = [ApertureExplorer, DistortionExplorer, SensorExplorer, BayerExplorer]
 
 
+def _mapped(live, image):
+    """Whether the live frame copies ``image`` by an index map (at some placement)."""
+    return any(place[0] == id(image) and index is not None for place, index in live._maps.items())
+
+
 @pytest.mark.parametrize("cls", IMAGES, ids=lambda c: c.__name__)
 def test_live_images_are_copied_pixel_for_pixel(cls):
     """The live frame copies its images by index maps: the same pixels as matplotlib drawing them, after every move."""
@@ -275,7 +280,7 @@ def test_live_images_are_copied_pixel_for_pixel(cls):
         ref.update(**change)
         np.testing.assert_array_equal(np.asarray(ex.fig.canvas.buffer_rgba()), np.asarray(ref.fig.canvas.buffer_rgba()))
     images = [a for a in ex.artists.values() if isinstance(a, AxesImage)]
-    assert images and all(ex._live._maps[id(a)][1] is not None for a in images), "each image copied by its map"
+    assert images and all(_mapped(ex._live, a) for a in images), "each image copied by its map"
 
 
 @pytest.mark.parametrize("origin", ["upper", "lower"])
@@ -304,8 +309,8 @@ def test_live_frame_image_maps_against_matplotlib(origin):
         frame = np.asarray(fig.canvas.buffer_rgba()).copy()
         fig.canvas.draw()
         np.testing.assert_array_equal(frame, np.asarray(fig.canvas.buffer_rgba()), err_msg=f"step {step}")
-    assert live._maps[id(grey)][1] is not None and live._maps[id(colour)][1] is not None
-    assert id(smooth) not in live._maps, "a resampled image is drawn by matplotlib"
+    assert _mapped(live, grey) and _mapped(live, colour)
+    assert not any(place[0] == id(smooth) for place in live._maps), "a resampled image is drawn by matplotlib"
     # A transparent pixel: drawn by matplotlib, still the same picture.
     data = colour.get_array().copy()
     data[1, 1, 3] = 0

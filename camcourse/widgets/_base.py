@@ -233,7 +233,8 @@ class _LiveFrame:
         self._ids = {id(a) for a in self.dynamic}
         self._key = self._background = None
         self._order = []
-        self._maps = {}  # id(image) -> (placement, index map or None): see _blit_image
+        self._maps = {}  # image placement -> index map or None: see _blit_image
+        self._seen = set()  # placements drawn once by matplotlib
         self.full_renders = 0
 
     def invalidate(self):
@@ -254,7 +255,7 @@ class _LiveFrame:
                     a.set_visible(vis)
             self._background = canvas.copy_from_bbox(self.fig.bbox)
             self._key = key
-            self._maps = {}
+            self._maps, self._seen = {}, set()
             self.full_renders += 1
         else:
             canvas.restore_region(self._background)
@@ -280,11 +281,15 @@ class _LiveFrame:
         rgba = _opaque_rgba(artist)
         if rgba is None:
             return False
-        place = (rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
-        entry = self._maps.get(id(artist))
-        if entry is None or entry[0] != place:
-            entry = self._maps[id(artist)] = (place, self._index_map(artist, renderer, rgba))
-        index = entry[1]
+        place = (id(artist), rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
+        if place not in self._maps:
+            # Finding a map costs two drawings: worth it for a placement that
+            # comes back (the Bayer zoom changes the image's shape), not for one seen once.
+            if place not in self._seen:
+                self._seen.add(place)
+                return False
+            self._maps[place] = self._index_map(artist, renderer, rgba)
+        index = self._maps[place]
         if index is None:
             return False
         (r0, r1, c0, c1), rows, cols = index
