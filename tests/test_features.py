@@ -855,6 +855,19 @@ def _ring_reference(smooth, xi, radius):
     return odd_ratio, contrast, (v < mean[:, None]).mean(axis=1), centre
 
 
+def _ring_reference_mean(smooth, xi, radius):
+    """The mean of the ring samples, by map_coordinates (order 1)."""
+    from scipy import ndimage
+
+    ang = 2 * np.pi * np.arange(32) / 32
+    radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))
+    ring = xi[:, None, :] + radius[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    v = ndimage.map_coordinates(
+        smooth.astype(float), [ring[..., 1].ravel(), ring[..., 0].ravel()], order=1, mode="nearest"
+    )
+    return v.reshape(ring.shape[:-1]).mean(axis=1)
+
+
 @pytest.mark.parametrize("per_point_radius", [False, True])
 def test_blocked_ring_scores_are_the_direct_ones(per_point_radius):
     # More points than one block holds (and some near the border, where samples are clamped),
@@ -883,6 +896,15 @@ def test_blocked_ring_scores_are_the_direct_ones(per_point_radius):
     assert np.all(each[np.arange(n), chosen] <= each.min(axis=1) + 1e-4)
     np.testing.assert_allclose(odd, each[np.arange(n), chosen], rtol=2e-4, atol=2e-5)
     np.testing.assert_allclose(contrast, _ring_reference(smooth, pts, radius)[1], rtol=2e-4, atol=2e-5)
+    # The detector hands over the unshifted rings' scores (with their mean) instead of a
+    # second look at them: the same numbers, bit for bit.
+    odd0, contrast0, balance0, centre0, mean0 = _ring_scores(smooth, xi, radius, with_mean=True)
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip((odd0, contrast0, balance0, centre0), got))
+    np.testing.assert_allclose(mean0, _ring_reference_mean(smooth, xi, radius), rtol=1e-6, atol=1e-6)
+    reused = _best_ring_scores(smooth, xi, radius, (odd0, mean0, contrast0, balance0))
+    full = _best_ring_scores(smooth, xi, radius)
+    for a, b in zip(reused[0] + (reused[1],), full[0] + (full[1],)):
+        assert np.array_equal(a, b, equal_nan=True)
 
 
 def test_saddles_are_the_central_difference_hessian():

@@ -108,20 +108,23 @@ _UNIT = np.stack(
     axis=-1,
 )  # (K, 2) directions of the ring samples
 _SHIFTS = np.stack(np.meshgrid(*[RING_SHIFT * np.array([-1.0, 0.0, 1.0])] * 2), -1).reshape(-1, 2)  # (9, 2)
+_UNSHIFTED = 4  # _SHIFTS[4] is (0, 0)
+_MOVED = np.delete(np.arange(len(_SHIFTS)), _UNSHIFTED)
 
 
-def _ring_scores(smooth, xi, radius=RING_RADIUS):
+def _ring_scores(smooth, xi, radius=RING_RADIUS, with_mean=False):
     """Point symmetry, contrast and balance of the intensity on a ring around each point.
 
     Returns ``(odd_ratio, contrast, balance, centre_offset)``: the rms of the
     odd part over the rms of the even part (about 0 at a cell corner), the rms of
     the even part, the fraction of ring samples below the ring mean (about 1/2),
-    and how far the centre value is from the ring mean, in units of contrast.
-    ``xi`` is ``(N, 2)``; ``radius`` a scalar or ``(N,)``.
+    and how far the centre value is from the ring mean, in units of contrast;
+    ``with_mean=True`` adds the ring mean. ``xi`` is ``(N, 2)``; ``radius`` a scalar
+    or ``(N,)``.
     """
     xi = np.asarray(xi, float)
     radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))[:, None]
-    out = np.empty((4, len(xi)))
+    out = np.empty((5, len(xi)))
     for sl in _point_blocks(len(xi), _RING_SAMPLES):
         x, rad = xi[sl], radius[sl]
         v = _ring_samples(smooth, x[:, :1] + rad * _UNIT[:, 0], x[:, 1:] + rad * _UNIT[:, 1])
@@ -131,31 +134,38 @@ def _ring_scores(smooth, xi, radius=RING_RADIUS):
             out[3, sl] = np.abs(_ring_samples(smooth, x[:, 0], x[:, 1]) - mean) / contrast
         out[1, sl] = contrast
         out[2, sl] = (v < mean[:, None]).mean(axis=1)
-    return tuple(out)
+        out[4, sl] = mean
+    return tuple(out if with_mean else out[:4])
 
 
-def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
+def _best_ring_scores(smooth, xi, radius=RING_RADIUS, unshifted=None):
     """:func:`_ring_scores` at the most symmetric of 3 x 3 shifts of the ring's centre (by ``RING_SHIFT``).
 
     Returns the scores and the shifted points. The scores are taken from the nine
     rings already sampled (not from a tenth look at the best one), with the ring
     coordinates summed in :func:`_ring_scores`' order, so that they are the same numbers.
+    ``unshifted``, the odd ratio, mean, contrast and balance of the rings at ``xi`` itself
+    (from :func:`_ring_scores`), saves sampling those again: the same numbers.
     """
     xi = np.asarray(xi, float)
     radius = np.broadcast_to(np.asarray(radius, float), (len(xi),))
     # Per point and shift: odd ratio, mean, contrast, balance.
     scores = np.empty((4, len(xi), len(_SHIFTS)))
-    for sl in _point_blocks(len(xi), len(_SHIFTS) * _RING_SAMPLES):
+    shifts = np.arange(len(_SHIFTS))
+    if unshifted is not None:
+        scores[:, :, _UNSHIFTED] = unshifted
+        shifts = _MOVED
+    for sl in _point_blocks(len(xi), len(shifts) * _RING_SAMPLES):
         x, rad = xi[sl], radius[sl, None]
-        # (n, 9, K): the ring around each point moved by each shift, as (point + shift) + ring.
-        c = (x[:, None, :1] + _SHIFTS[:, :1]) + (rad * _UNIT[:, 0])[:, None, :]
-        r = (x[:, None, 1:] + _SHIFTS[:, 1:]) + (rad * _UNIT[:, 1])[:, None, :]
+        # (n, shifts, K): the ring around each point moved by each shift, as (point + shift) + ring.
+        c = (x[:, None, :1] + _SHIFTS[shifts, :1]) + (rad * _UNIT[:, 0])[:, None, :]
+        r = (x[:, None, 1:] + _SHIFTS[shifts, 1:]) + (rad * _UNIT[:, 1])[:, None, :]
         v = _ring_samples(smooth, c, r)
         mean, contrast, odd_rms = _symmetry(v)
         with np.errstate(divide="ignore", invalid="ignore"):
-            scores[0, sl] = np.where(contrast > 0, odd_rms / contrast, np.inf)
-        scores[1, sl], scores[2, sl] = mean, contrast
-        scores[3, sl] = (v < mean[..., None]).mean(axis=-1)
+            scores[0, sl][:, shifts] = np.where(contrast > 0, odd_rms / contrast, np.inf)
+        scores[1, sl][:, shifts], scores[2, sl][:, shifts] = mean, contrast
+        scores[3, sl][:, shifts] = (v < mean[..., None]).mean(axis=-1)
     n = np.arange(len(xi))
     best = np.argmin(scores[0], axis=1)
     odd, mean, contrast, balance = scores[:, n, best]
@@ -169,10 +179,11 @@ def _best_ring_scores(smooth, xi, radius=RING_RADIUS):
 #: Ring samples per block of the ring tests. A level's candidates take some 10^5 samples;
 #: as one set of arrays, each temporary is a fresh mapping of the allocator, whose page
 #: faults cost more than the arithmetic; in small blocks, numpy's per-call overhead
-#: dominates. Blocks of about this many samples (float64 temporaries of 256 kB) were the
+#: dominates. Blocks of about this many samples (float64 temporaries of 128 kB) were the
 #: fastest measured on OpenCV's 640 x 480 samples (8192: 31 ms a photo, 32768: 29 ms,
-#: 65536: 33 ms).
-_BLOCK_SAMPLES = 32768
+#: 65536: 33 ms; with the level's buffers kept from call to call, 16384 left the ring
+#: tests some 300 page faults a photo fewer than 32768, about 0.5 ms).
+_BLOCK_SAMPLES = 16384
 
 
 def _point_blocks(n, per_point):
@@ -487,14 +498,16 @@ def _candidates(smooth, max_candidates, mask=None, radius=RING_RADIUS):
         dr = np.clip(np.nan_to_num(0.5 * (rm - rp) / (rm - 2 * c0 + rp)), -0.5, 0.5)
     P = np.stack([cc + dc, rr + dr], axis=-1).astype(float)
     # A cheap first look at the ring, unshifted, drops the clear non-corners.
-    odd0, _, bal0, _ = _ring_scores(smooth, P, radius)
+    odd0, contrast0, bal0, _, mean0 = _ring_scores(smooth, P, radius, with_mean=True)
     near = (
         (odd0 < PRESCREEN_ODD * ODD_MAX)
         & (bal0 > BALANCE_RANGE[0] - BALANCE_SLACK)
         & (bal0 < BALANCE_RANGE[1] + BALANCE_SLACK)
     )
     P = P[near]
-    (odd, contrast, balance, centre), _ = _best_ring_scores(smooth, P, radius)
+    # The unshifted rings are one of the nine of the full test.
+    unshifted = (odd0[near], mean0[near], contrast0[near], bal0[near])
+    (odd, contrast, balance, centre), _ = _best_ring_scores(smooth, P, radius, unshifted)
     good = (odd < ODD_MAX) & (balance > BALANCE_RANGE[0]) & (balance < BALANCE_RANGE[1]) & (centre < CENTRE_MAX)
     if good.any():
         good &= contrast >= CONTRAST_FRACTION * np.percentile(contrast[good], CONTRAST_PERCENTILE)
