@@ -129,13 +129,13 @@ def speed():
     if paths:
         t = np.array(
             [
-                [min(timed(f, cv2.imread(str(p), 0), (9, 6))[1] for _ in range(3)) for f in (ours, classic, sb)]
+                [min(timed(f, cv2.imread(str(p), 0), (9, 6))[1] for _ in range(5)) for f in (ours, classic, sb)]
                 for p in paths
             ]
         )
         med = np.median(t, axis=0) * 1e3
         print(
-            f"\n640x480 OpenCV samples, median of best-of-3: camcourse {med[0]:.0f} ms, classic "
+            f"\n640x480 OpenCV samples, median of best-of-5: camcourse {med[0]:.0f} ms, classic "
             f"{med[1]:.1f} ms, SB {med[2]:.0f} ms; camcourse / classic = {med[0] / med[1]:.1f} "
             f"(target <= 8)"
         )
