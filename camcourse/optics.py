@@ -561,33 +561,52 @@ def pillbox_kernel(diameter: float) -> NDArray[np.float64]:
     >>> bool(np.isclose(1 / k[3, 3], np.pi * 3.25 ** 2))   # centre weight: 1 / disc area
     True
     """
-    d = _check_diameter(diameter)
-    r = d / 2.0
-    half = int(np.ceil(r - 0.5)) if r > 0.5 else 0
-    if half == 0:
-        return np.ones((1, 1))
+    return _pillbox_kernels([diameter])[0]
+
+
+def _pillbox_kernels(diameters):
+    """:func:`pillbox_kernel` of each diameter, with the corner areas of all of them in one call.
+
+    The same numbers as one kernel at a time (the same operations on each
+    entry): the aperture explorer builds a kernel per layer on every slider
+    move, and a dozen small array operations per kernel cost more than the
+    arithmetic.
+    """
+    radii = [_check_diameter(d) / 2.0 for d in diameters]
+    halves = [int(np.ceil(r - 0.5)) if r > 0.5 else 0 for r in radii]
+    kernels = [np.ones((1, 1)) for _ in radii]
+    wide = [i for i, h in enumerate(halves) if h > 0]
+    if not wide:
+        return kernels
     # Quadrant i, j >= 0: pixel (i, j) spans rows [i - 1/2, i + 1/2] and columns
     # [j - 1/2, j + 1/2]; its area is an inclusion-exclusion of corner areas,
     # with the corner area extended oddly to negative edges (only the centre
-    # row and column reach them).
-    lo = np.arange(half + 1) - 0.5
+    # row and column reach them). The edges do not depend on the radius: one
+    # grid, as wide as the widest kernel, serves every kernel.
+    top = max(halves)
+    lo = np.arange(top + 1) - 0.5
     hi = lo + 1.0
-    # The four corners of every pixel in one call (the explorers build kernels on
-    # every slider move): corner[a, b] is at column edge (lo, hi)[a], row edge (lo, hi)[b].
+    # corner[k, a, b] is kernel k's corner at column edge (lo, hi)[a], row edge (lo, hi)[b].
     edges = np.stack([lo, hi])
-    shape = (2, 2, half + 1, half + 1)
-    x = np.broadcast_to(edges[:, None, None, :], shape).copy()
-    y = np.broadcast_to(edges[None, :, :, None], shape).copy()
+    shape = (len(wide), 2, 2, top + 1, top + 1)
+    x = np.broadcast_to(edges[None, :, None, None, :], shape).copy()
+    y = np.broadcast_to(edges[None, None, :, :, None], shape).copy()
+    r = np.broadcast_to(np.array([radii[i] for i in wide])[:, None, None, None, None], shape).copy()
     corner = np.sign(x) * np.sign(y) * _disc_corner_area(np.abs(x), np.abs(y), r)
-    quad = corner[1, 1] - corner[0, 1] - corner[1, 0] + corner[0, 0]
-    # Whole pixels inside or outside the disc get exact 1 and 0 (no rounding residue).
-    near2 = np.maximum(lo, 0.0)[:, None] ** 2 + np.maximum(lo, 0.0)[None, :] ** 2
-    far2 = hi[:, None] ** 2 + hi[None, :] ** 2
-    quad = np.where(far2 <= r * r, 1.0, np.where(near2 >= r * r, 0.0, np.clip(quad, 0.0, 1.0)))
-    quad = 0.5 * (quad + quad.T)
-    idx = np.abs(np.arange(-half, half + 1))
-    cover = quad[idx[:, None], idx[None, :]]
-    return cover / cover.sum()
+    for row, i in enumerate(wide):
+        r, half = radii[i], halves[i]
+        c = corner[row, :, :, : half + 1, : half + 1]
+        quad = c[1, 1] - c[0, 1] - c[1, 0] + c[0, 0]
+        l, h = lo[: half + 1], hi[: half + 1]
+        # Whole pixels inside or outside the disc get exact 1 and 0 (no rounding residue).
+        near2 = np.maximum(l, 0.0)[:, None] ** 2 + np.maximum(l, 0.0)[None, :] ** 2
+        far2 = h[:, None] ** 2 + h[None, :] ** 2
+        quad = np.where(far2 <= r * r, 1.0, np.where(near2 >= r * r, 0.0, np.clip(quad, 0.0, 1.0)))
+        quad = 0.5 * (quad + quad.T)
+        idx = np.abs(np.arange(-half, half + 1))
+        cover = quad[idx[:, None], idx[None, :]]
+        kernels[i] = cover / cover.sum()
+    return kernels
 
 
 def _convolve2d(plane, kernel, method):
@@ -830,9 +849,8 @@ class _DepthLayers:
         P = self.pad
         H, W = self.planes.shape[:2]
         blurred = []
-        for g, diam in enumerate(diameters):
+        for g, k in enumerate(_pillbox_kernels(diameters)):
             members = np.flatnonzero(group == g)
-            k = pillbox_kernel(diam)
             if _SPECTRAL_MIN_SIDE <= k.shape[0] <= 2 * P + 1:
                 # The kernel centred on the origin of the padded grid, wrapped around.
                 h = k.shape[0] // 2

@@ -731,3 +731,19 @@ def test_depth_layers_blur_is_blur_by_depth_of_the_clipped_depth(channels):
     assert seen == {"none", "direct", "spectral", "wide"}, seen
     with pytest.raises(ValueError, match="depth must have shape"):
         optics._DepthLayers(img, depth[:, :-1], 9.0)
+
+
+def test_pillbox_kernels_in_one_batch_are_the_single_kernels():
+    """The aperture explorer's batch of kernels: each one exactly pillbox_kernel of its diameter."""
+    diameters = [0.0, 0.7, 1.0, 1.01, 2.9, 3.0, 6.5, 17.25, 32.0, 4.4]
+    batch = optics._pillbox_kernels(diameters)
+    assert len(batch) == len(diameters)
+    for d, k in zip(diameters, batch):
+        np.testing.assert_array_equal(k, pillbox_kernel(d))
+    # Against the covered areas by supersampling, as pillbox_kernel's own tests do.
+    k = batch[diameters.index(6.5)]
+    fine = (np.arange(7 * 64) + 0.5) / 64 - 3.5
+    inside = (fine[:, None] ** 2 + fine[None, :] ** 2 <= 3.25**2).reshape(7, 64, 7, 64).mean(axis=(1, 3))
+    np.testing.assert_allclose(k, inside / inside.sum(), atol=2e-4)
+    with pytest.raises(ValueError, match="diameter must be >= 0"):
+        optics._pillbox_kernels([1.0, -1.0])
