@@ -953,6 +953,24 @@ def test_wide_blur_parts_against_numpy_padding_and_interpolation(shape):
     assert np.array_equal(_wide_blur(tall, 12.0, out=tall), want)
 
 
+def test_upsampling_runs_are_the_pixel_by_pixel_interpolation():
+    # Along the rows the upsampling works on runs of rows b apart: the same numbers as
+    # gathering each output row's source row and weight, for clamped ends of every kind.
+    from camcourse.features.candidates import _upsample_linear, _upsampling_weights
+
+    rng = np.random.default_rng(16)
+    for m in (1, 2, 3, 7, 160):
+        for b in (1, 2, 3, 4, 5):
+            for n in sorted({1, 5, max(1, m * b - 3), m * b, m * b + b - 1}):
+                a = rng.random((m, 13)).astype(np.float32)
+                if m == 1:
+                    want = np.repeat(a, n, axis=0)
+                else:
+                    x0, fx = _upsampling_weights(n, m, b, a.dtype)
+                    want = np.diff(a, axis=0)[x0] * fx[:, None] + a[x0]
+                assert np.array_equal(_upsample_linear(a, n, b, 0), want), (m, b, n)
+
+
 @pytest.mark.parametrize("shape", [(3, 40), (70, 13), (1000, 90)])
 def test_level_smoothing_is_scipys_gaussian_filter(shape):
     # The column pass is numpy's, by chunks of rows: few rows (fewer than the radius),

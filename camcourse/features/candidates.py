@@ -7,6 +7,8 @@ picture rather than fixed full-resolution pixel counts.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import ndimage
 from skimage.feature import hessian_matrix
@@ -362,13 +364,13 @@ def _upsample_linear(a, n, b, axis, out=None):
     """Linear interpolation of ``a`` along ``axis`` from block centres of step ``b`` to ``n`` pixels.
 
     ``lo + fx (hi - lo)`` with ``hi - lo`` taken from the differences of ``a``, written
-    into ``out`` a chunk of rows at a time (not a matrix product, which hands a 640 x 480
-    level to multithreaded BLAS and then waits for it on a busy machine).
+    into ``out`` (not a matrix product, which hands a 640 x 480 level to multithreaded
+    BLAS and then waits for it on a busy machine). Along the rows, every ``b``-th output
+    row has the same weight and the next source row (:func:`_upsampling_runs`), so
+    each such run is two passes over slices, with no gathered copies; along the
+    columns, a chunk of rows at a time.
     """
     m = a.shape[axis]
-    x = np.clip((np.arange(n) - 0.5 * (b - 1)) / b, 0, m - 1)
-    x0 = np.minimum(np.floor(x).astype(np.intp), max(m - 2, 0))
-    fx = (x - x0).astype(a.dtype)
     shape = list(a.shape)
     shape[axis] = n
     out = np.empty(shape, a.dtype) if out is None else out
@@ -376,21 +378,46 @@ def _upsample_linear(a, n, b, axis, out=None):
         out[...] = a
         return out
     d = np.diff(a, axis=axis)  # a[x0 + 1] - a[x0] for every x0 <= m - 2
-    rows = max(1, _CHUNK // out.shape[1])
     if axis == 0:
-        below = _scratch("upsampling", (rows, out.shape[1]), a.dtype)
+        for rows, src, f in _upsampling_runs(n, m, b, a.dtype):
+            o = out[rows]
+            np.multiply(d[src], f, out=o)
+            o += a[src]
+        return out
+    x0, fx = _upsampling_weights(n, m, b, a.dtype)
+    rows = max(1, _CHUNK // out.shape[1])
     for r in range(0, out.shape[0], rows):
         sl = slice(r, r + rows)
-        if axis == 0:
-            # d[x0] fx + a[x0], the gathers into the output and a kept buffer.
-            o = out[sl]
-            np.take(d, x0[sl], axis=0, out=o)
-            o *= fx[sl, None]
-            o += np.take(a, x0[sl], axis=0, out=below[: len(o)])
-        else:
-            np.multiply(d[sl][:, x0], fx, out=out[sl])
-            out[sl] += a[sl][:, x0]
+        np.multiply(d[sl][:, x0], fx, out=out[sl])
+        out[sl] += a[sl][:, x0]
     return out
+
+
+def _upsampling_weights(n, m, b, dtype):
+    """Source index ``x0`` (into ``m`` block centres of step ``b``) and weight ``fx`` of each of ``n`` pixels."""
+    x = np.clip((np.arange(n) - 0.5 * (b - 1)) / b, 0, m - 1)
+    x0 = np.minimum(np.floor(x).astype(np.intp), max(m - 2, 0))
+    return x0, (x - x0).astype(dtype)
+
+
+@functools.lru_cache(maxsize=32)
+def _upsampling_runs(n, m, b, dtype):
+    """:func:`_upsampling_weights` as runs ``(out_slice, src_slice, weight)``, covering every output pixel once.
+
+    A run is a slice of output pixels ``b`` apart with one weight and source indices
+    going up by one (the interior of each of the ``b`` phases; a few short runs at the
+    ends, where the positions are clamped), so that ``d[src] * weight + a[src]`` is that
+    run's output, the same numbers as pixel by pixel.
+    """
+    x0, fx = _upsampling_weights(n, m, b, dtype)
+    runs = []
+    for p in range(min(b, n)):
+        i = np.arange(p, n, b)
+        k, f = x0[i], fx[i]
+        cut = np.flatnonzero((np.diff(k) != 1) | (f[1:] != f[:-1])) + 1
+        for s, e in zip([0, *cut.tolist()], [*cut.tolist(), len(i)]):
+            runs.append((slice(int(i[s]), int(i[e - 1]) + 1, b), slice(int(k[s]), int(k[s]) + e - s), f[s]))
+    return tuple(runs)
 
 
 def _saddles(smooth):
