@@ -953,6 +953,22 @@ def test_wide_blur_parts_against_numpy_padding_and_interpolation(shape):
     assert np.array_equal(_wide_blur(tall, 12.0, out=tall), want)
 
 
+def test_block_mean_is_the_sum_of_strided_slices_over_f_squared():
+    # Accumulated in place: bit for bit Python's sum() of the slices over f * f, signed zeros included.
+    from camcourse.features._image import _block_mean
+
+    rng = np.random.default_rng(17)
+    for dtype in (np.float32, np.float64):
+        for f in (2, 3, 5):
+            img = rng.random((38, 53)).astype(dtype)
+            img[::7, ::5] = -0.0
+            H, W = 38 // f, 53 // f
+            want = sum(img[i::f, j::f][:H, :W] for i in range(f) for j in range(f)) / (f * f)
+            got = _block_mean(img, f)
+            assert got.dtype == dtype and np.array_equal(got, want)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
 def test_upsampling_runs_are_the_pixel_by_pixel_interpolation():
     # Along the rows the upsampling works on runs of rows b apart: the same numbers as
     # gathering each output row's source row and weight, for clamped ends of every kind.

@@ -97,8 +97,13 @@ def _block_mean(img, f):
         return img
     H, W = img.shape[0] // f, img.shape[1] // f
     # A sum of f * f strided slices: several times faster than a reshape and mean over two axes.
-    total = sum(img[i::f, j::f][:H, :W] for i in range(f) for j in range(f))
-    return total / (f * f)
+    # Accumulated in one array, in the order of sum() (which starts from 0 + the first).
+    parts = [img[i::f, j::f][:H, :W] for i in range(f) for j in range(f)]
+    total = parts[0] + 0.0
+    for p in parts[1:]:
+        total += p
+    total /= f * f
+    return total
 
 
 def _to_full(xi, f):
