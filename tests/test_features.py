@@ -970,7 +970,7 @@ def test_block_mean_is_the_sum_of_strided_slices_over_f_squared():
 
 
 def test_upsampling_runs_are_the_pixel_by_pixel_interpolation():
-    # Along the rows the upsampling works on runs of rows b apart: the same numbers as
+    # The upsampling works on runs of rows (or columns) b apart: the same numbers as
     # gathering each output row's source row and weight, for clamped ends of every kind.
     from camcourse.features.candidates import _upsample_linear, _upsampling_weights
 
@@ -985,6 +985,8 @@ def test_upsampling_runs_are_the_pixel_by_pixel_interpolation():
                     x0, fx = _upsampling_weights(n, m, b, a.dtype)
                     want = np.diff(a, axis=0)[x0] * fx[:, None] + a[x0]
                 assert np.array_equal(_upsample_linear(a, n, b, 0), want), (m, b, n)
+                # Along the columns (strided runs): the same numbers, transposed.
+                assert np.array_equal(_upsample_linear(np.ascontiguousarray(a.T), n, b, 1), want.T), (m, b, n)
 
 
 @pytest.mark.parametrize("shape", [(3, 40), (70, 13), (1000, 90)])

@@ -323,13 +323,9 @@ def _wide_blur(img, s, out=None):
     b = max(1, int(s // 4))
     H, W = img.shape
     small = ndimage.gaussian_filter(_block_mean_edge(img, b), s / b, mode="nearest", truncate=3.0)
-    # Columns first, on the small array: gathers along the last axis are the slow ones,
-    # so that pass gathers rows of the transposed small array (the same sums, about half
-    # the time) and is transposed back.
-    cols = _upsample_linear(np.ascontiguousarray(small.T), W, b, 0, _scratch("upsampled", (W, small.shape[0])))
-    back = _scratch("upsampled.T", cols.shape[::-1])
-    np.copyto(back, cols.T)
-    return _upsample_linear(back, H, b, 0, out)
+    # Columns first, on the small array (no gathers: strided runs, see _upsample_linear).
+    cols = _upsample_linear(small, W, b, 1, _scratch("upsampled", (small.shape[0], W)))
+    return _upsample_linear(cols, H, b, 0, out)
 
 
 def _block_mean_edge(img, b):
@@ -352,11 +348,11 @@ def _block_mean_edge(img, b):
     return out
 
 
-#: Elements per chunk of the linear upsampling (four times this for the row chunks of
-#: the other full-size passes): each chunk's temporaries stay small enough for the
-#: allocator to recycle, and few enough chunks that numpy's per-call overhead stays small
-#: (OpenCV's 640 x 480 samples: 16384 and 24576 about 0.7 ms a photo slower, 65536 about
-#: 2 ms slower).
+#: A quarter of the pixels per row chunk of the level's full-size passes (normalisation,
+#: Gaussian columns, saddles, peaks): each chunk's temporaries stay small, and few
+#: enough chunks that numpy's per-call overhead stays small (measured when the linear
+#: upsampling was chunked too, on OpenCV's 640 x 480 samples: 16384 and 24576 about
+#: 0.7 ms a photo slower, 65536 about 2 ms slower).
 _CHUNK = 32768
 
 
@@ -365,10 +361,9 @@ def _upsample_linear(a, n, b, axis, out=None):
 
     ``lo + fx (hi - lo)`` with ``hi - lo`` taken from the differences of ``a``, written
     into ``out`` (not a matrix product, which hands a 640 x 480 level to multithreaded
-    BLAS and then waits for it on a busy machine). Along the rows, every ``b``-th output
-    row has the same weight and the next source row (:func:`_upsampling_runs`), so
-    each such run is two passes over slices, with no gathered copies; along the
-    columns, a chunk of rows at a time.
+    BLAS and then waits for it on a busy machine). Every ``b``-th output row (or
+    column) has the same weight and the next source row (:func:`_upsampling_runs`),
+    so each such run is two passes over slices, with no gathered copies.
     """
     m = a.shape[axis]
     shape = list(a.shape)
@@ -378,18 +373,11 @@ def _upsample_linear(a, n, b, axis, out=None):
         out[...] = a
         return out
     d = np.diff(a, axis=axis)  # a[x0 + 1] - a[x0] for every x0 <= m - 2
-    if axis == 0:
-        for rows, src, f in _upsampling_runs(n, m, b, a.dtype):
-            o = out[rows]
-            np.multiply(d[src], f, out=o)
-            o += a[src]
-        return out
-    x0, fx = _upsampling_weights(n, m, b, a.dtype)
-    rows = max(1, _CHUNK // out.shape[1])
-    for r in range(0, out.shape[0], rows):
-        sl = slice(r, r + rows)
-        np.multiply(d[sl][:, x0], fx, out=out[sl])
-        out[sl] += a[sl][:, x0]
+    for dst, src, f in _upsampling_runs(n, m, b, a.dtype):
+        at, of = (dst, src) if axis == 0 else (np.s_[:, dst], np.s_[:, src])
+        o = out[at]
+        np.multiply(d[of], f, out=o)
+        o += a[of]
     return out
 
 
