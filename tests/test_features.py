@@ -1051,3 +1051,33 @@ def test_kept_buffers_do_not_carry_over_between_searches_or_threads():
     for k in range(3):
         for i, got in enumerate(results[k]):
             assert np.array_equal(got, alone[(k + i) % 3])
+
+
+def test_bilinear_sampler_and_edge_test_against_map_coordinates():
+    from scipy import ndimage
+
+    from camcourse.features import lattice
+    from camcourse.features._image import _bilinear, _bilinear_at
+
+    rng = np.random.default_rng(16)
+    img = rng.random((37, 53)).astype(np.float32)
+    # Points inside, on whole pixels, on the last row and column and beyond every border.
+    xi = np.concatenate([rng.uniform(-4, 58, (300, 2)), rng.integers(-2, 55, (40, 2)).astype(float)])
+    xi = np.concatenate([xi, [[52.0, 36.0], [0.0, 0.0], [52.0, 0.0], [0.0, 36.0]]])
+    want = ndimage.map_coordinates(
+        img.astype(float), [np.clip(xi[:, 1], 0, 36), np.clip(xi[:, 0], 0, 52)], order=1, mode="nearest"
+    )
+    np.testing.assert_allclose(_bilinear(img, xi), want, atol=1e-5)
+    assert np.array_equal(_bilinear(img, xi.reshape(2, -1, 2)), _bilinear_at(img, xi[:, 0], xi[:, 1]).reshape(2, -1))
+    # The edge test is the difference of the samples at m +- EDGE_OFFSET n, n the normal.
+    a = rng.uniform(0, 50, (200, 2))
+    b = a + rng.normal(0, 6, (200, 2))
+    v = b - a
+    n = np.stack([-v[:, 1], v[:, 0]], axis=-1)
+    m = 0.5 * (a + b)
+    s1 = _bilinear(img, m + lattice.EDGE_OFFSET * n)
+    s2 = _bilinear(img, m - lattice.EDGE_OFFSET * n)
+    for amp in (0.05, 0.2, 0.4):
+        want = np.abs(s1 - s2) > lattice.EDGE_FRACTION * amp
+        assert 0 < want.sum() < len(want)
+        assert np.array_equal(lattice._edge_ok(img, a, b, amp), want)

@@ -79,13 +79,23 @@ def _bilinear(img, xi):
     The same as ``_sample(img, xi, 1)``, written with numpy indexing because it is
     called on many small point sets where ``map_coordinates``' set-up dominates.
     """
+    return _bilinear_at(img, xi[..., 0], xi[..., 1])
+
+
+def _bilinear_at(img, c, r):
+    """:func:`_bilinear` at columns ``c`` and rows ``r`` (float arrays of one shape), given apart.
+
+    The clamping is ``np.minimum`` of ``np.maximum`` (what ``np.clip`` computes, without
+    its Python-level set-up, a good part of a call on a dozen points), and each index is
+    converted from its floor once.
+    """
     H, W = img.shape
-    c = np.clip(xi[..., 0], 0, W - 1.000001)
-    r = np.clip(xi[..., 1], 0, H - 1.000001)
-    c0, r0 = np.floor(c).astype(np.intp), np.floor(r).astype(np.intp)
+    c = np.minimum(np.maximum(c, 0), W - 1.000001)
+    r = np.minimum(np.maximum(r, 0), H - 1.000001)
+    c0, r0 = np.floor(c), np.floor(r)
     fc, fr = c - c0, r - r0
     flat = img.ravel()
-    i = r0 * W + c0
+    i = r0.astype(np.intp) * W + c0.astype(np.intp)
     top = flat[i] * (1 - fc) + flat[i + 1] * fc
     bottom = flat[i + W] * (1 - fc) + flat[i + W + 1] * fc
     return top * (1 - fr) + bottom * fr

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._image import _bilinear
+from ._image import _bilinear, _bilinear_at
 
 __all__: list[str] = []
 
@@ -46,10 +46,15 @@ COLOUR_TIE = 0.25
 def _edge_ok(smooth, a, b, amp):
     """The edge test (``EDGE_OFFSET``, ``EDGE_FRACTION``) for segments ``a -> b``, ``(N, 2)`` each."""
     v = b - a
-    n = np.stack([-v[..., 1], v[..., 0]], axis=-1)
     m = 0.5 * (a + b)
-    s1, s2 = _bilinear(smooth, np.stack([m + EDGE_OFFSET * n, m - EDGE_OFFSET * n]))  # one call for both sides
-    return np.abs(s1 - s2) > EDGE_FRACTION * amp
+    # The points m +- EDGE_OFFSET n, n = (-v_row, v_col) the segment's normal, written
+    # per coordinate (the same roundings): both sides in one sampler call, few numpy calls
+    # (the growth runs this on a dozen points per front).
+    dc, dr = EDGE_OFFSET * v[..., 1], EDGE_OFFSET * v[..., 0]
+    mc, mr = m[..., 0], m[..., 1]
+    s = _bilinear_at(smooth, np.concatenate([mc - dc, mc + dc]), np.concatenate([mr + dr, mr - dr]))
+    n = len(mc)
+    return np.abs(s[:n] - s[n:]) > EDGE_FRACTION * amp
 
 
 def _initial_steps(P, k, tree, smooth, amp):
