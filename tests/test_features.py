@@ -1081,3 +1081,20 @@ def test_bilinear_sampler_and_edge_test_against_map_coordinates():
         want = np.abs(s1 - s2) > lattice.EDGE_FRACTION * amp
         assert 0 < want.sum() < len(want)
         assert np.array_equal(lattice._edge_ok(img, a, b, amp), want)
+
+
+def test_ring_sampler_is_map_coordinates_clamped_at_the_border():
+    from scipy import ndimage
+
+    from camcourse.features.candidates import _ring_samples
+
+    rng = np.random.default_rng(17)
+    img = rng.random((41, 29)).astype(np.float32)
+    c = np.concatenate([rng.uniform(-3, 32, 500), [0.0, 28.0, 28.5, -1.0, 7.0]])
+    r = np.concatenate([rng.uniform(-3, 44, 500), [0.0, 40.0, 3.0, 41.5, 40.0]])
+    c0, r0 = c.copy(), r.copy()
+    want = ndimage.map_coordinates(img.astype(float), [np.clip(r, 0, 40), np.clip(c, 0, 28)], order=1, mode="nearest")
+    got = _ring_samples(img, c.reshape(5, -1), r.reshape(5, -1))
+    assert got.dtype == np.float32 and got.shape == (5, 101)
+    np.testing.assert_allclose(got.ravel(), want, atol=1e-5)
+    assert np.array_equal(c, c0) and np.array_equal(r, r0)  # the points are not overwritten

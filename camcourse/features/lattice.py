@@ -123,7 +123,9 @@ def _grow(P, seed, steps, tree, smooth, amp):
             break
         pred, psrc = np.array(pred), np.array(psrc)
         dist, k = tree.query(pred)
-        ok = (k < len(P)) & (dist < SNAP_TOLERANCE * np.linalg.norm(pred - psrc, axis=1))
+        d = pred - psrc
+        # The step's length as np.linalg.norm computes it (the sum of the two squares), without its set-up.
+        ok = (k < len(P)) & (dist < SNAP_TOLERANCE * np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]))
         kk = np.minimum(k, len(P) - 1)
         ok &= _edge_ok(smooth, psrc, P[kk], amp)
         front = []
