@@ -13,6 +13,10 @@ ROLES  := lab grade docs test
 # Keyboard settings for RISE slideshows (docs/slideshow.md); a wheel installs them as data files,
 # an editable install does not, so the venv rules copy them.
 SLIDES := camcourse/data/camcourse-slideshow.json
+# JupyterLab's page config: no favicon swap on every busy/idle of the kernel (issue 15), which
+# each slider step caused twice (two icon fetches on the page's main thread, ~10 ms per key press).
+PAGECFG := camcourse/data/camcourse-page-config.json
+PAGECFG_DIR := $(VENV)/etc/jupyter/labconfig/page_config.d
 
 .PHONY: lab test test-fast notebooks format lint bench figures structure site student-edition lock clean
 
@@ -23,16 +27,18 @@ $(VENV)/.build-stamp: locks/build.txt
 	touch $@
 
 # One stamp per role; the test role (the full install) keeps its historical name.
-$(STAMP): $(VENV)/.build-stamp locks/test.txt pyproject.toml $(SLIDES)
+$(STAMP): $(VENV)/.build-stamp locks/test.txt pyproject.toml $(SLIDES) $(PAGECFG)
 	$(PIP) -r locks/test.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	install -D -m 644 $(SLIDES) $(VENV)/share/jupyter/lab/settings/overrides.d/$(notdir $(SLIDES))
+	install -D -m 644 $(PAGECFG) $(PAGECFG_DIR)/$(notdir $(PAGECFG))
 	touch $@
 
-$(VENV)/.%-stamp: $(VENV)/.build-stamp locks/%.txt pyproject.toml $(SLIDES)
+$(VENV)/.%-stamp: $(VENV)/.build-stamp locks/%.txt pyproject.toml $(SLIDES) $(PAGECFG)
 	$(PIP) -r locks/$*.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	install -D -m 644 $(SLIDES) $(VENV)/share/jupyter/lab/settings/overrides.d/$(notdir $(SLIDES))
+	install -D -m 644 $(PAGECFG) $(PAGECFG_DIR)/$(notdir $(PAGECFG))
 	touch $@
 
 lab: $(VENV)/.lab-stamp
