@@ -267,6 +267,13 @@ COUNT_WIDGETS = """() => {
 # reached the screen and is not counted.
 INSTALL_PROBES = """() => {
   const L = window.__lat = {keys: [], moves: [], pics: []};
+  // Every new picture tells the waiters of WAIT_QUIET.
+  L.waiters = new Set();
+  L.pics.push = function (...items) {
+    const n = Array.prototype.push.apply(this, items);
+    for (const f of [...L.waiters]) f();
+    return n;
+  };
   document.addEventListener('keydown', () => L.keys.push(performance.now()), true);
   document.addEventListener('pointermove', (e) => { if (e.buttons) L.moves.push(performance.now()); }, true);
   document.addEventListener('pointerup', () => L.moves.push(performance.now()), true);
@@ -350,18 +357,28 @@ def _pics(page, cell: int) -> list[dict]:
     return page.evaluate("(c) => window.__lat.pics.filter(p => p.cell === c)", cell)
 
 
+# Waits inside the page for the pictures of a cell: a callback on every new
+# picture and one timer, instead of asking the page from Python every 20 ms.
+# That polling was itself a load on the page's main thread (a CDP evaluate
+# per poll, about 19 per press) and ran right through the press it timed.
+WAIT_QUIET = """([cell, count, quietMs, timeoutMs]) => new Promise((resolve) => {
+  const L = window.__lat;
+  const mine = () => L.pics.filter(p => p.cell === cell);
+  let timer = null, last = -1;
+  const finish = () => { L.waiters.delete(check); clearTimeout(timer); clearTimeout(limit); resolve(mine()); };
+  const check = () => {
+    const n = mine().length;
+    if (n > count && n !== last) { last = n; clearTimeout(timer); timer = setTimeout(finish, quietMs); }
+  };
+  const limit = setTimeout(finish, timeoutMs);
+  L.waiters.add(check);
+  check();
+})"""
+
+
 def wait_quiet(page, cell: int, count: int, quiet_s: float = 0.3, timeout_s: float = 10.0) -> list[dict]:
     """Wait for more than ``count`` pictures in ``cell`` and then ``quiet_s`` without another."""
-    deadline = time.monotonic() + timeout_s
-    last_n, last_change = count, time.monotonic()
-    while time.monotonic() < deadline:
-        pics = _pics(page, cell)
-        if len(pics) != last_n:
-            last_n, last_change = len(pics), time.monotonic()
-        if last_n > count and time.monotonic() - last_change >= quiet_s:
-            return pics
-        time.sleep(0.02)
-    return _pics(page, cell)
+    return page.evaluate(WAIT_QUIET, [cell, count, quiet_s * 1000, timeout_s * 1000])
 
 
 def press(page, cell: int, key: str) -> float | None:
