@@ -725,25 +725,11 @@ def blur_by_depth(
     >>> bool(np.array_equal(out[:, :4], img[:, :4])), bool(out[:, 12:].std() < 0.2)
     (True, True)
     """
-    img = as_float_array(image, "image")
-    if img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
-        raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
-    z = as_positive(depth, "depth", allow_inf=True)
-    z = np.asarray(z)
-    if z.shape != img.shape[:2]:
-        raise ValueError(
-            f"depth must have shape {tuple(img.shape[:2])} (the image's rows and columns), got {tuple(z.shape)}"
-        )
+    img, z = _scene(image, depth)
     f = as_finite_scalar(focal_length, "focal_length")
     n = as_finite_scalar(f_number, "f_number")
     pitch = as_positive_scalar(pixel_pitch, "pixel_pitch")
-    max_layers = as_int_at_least(max_layers, 1, "max_layers")
-    levels = np.unique(z)
-    if levels.size > max_layers:
-        raise ValueError(
-            f"depth must have at most max_layers={max_layers} distinct values, got "
-            f"{levels.size}; quantize the depth map into layers first"
-        )
+    levels = _levels(z, max_layers)
     diameters = np.atleast_1d(circle_of_confusion(f, n, focus_distance, levels)) / pitch
     work = img.astype(np.float64, copy=False)
     planes = work[..., None] if work.ndim == 2 else work
@@ -754,6 +740,31 @@ def blur_by_depth(
     )
     colour = _composite(blurred, planes.shape)
     return colour[..., 0] if work.ndim == 2 else colour
+
+
+def _scene(image, depth):
+    """:func:`blur_by_depth`'s ``image`` and ``depth`` checked: (float image, depth array of its rows and columns)."""
+    img = as_float_array(image, "image")
+    if img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
+        raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
+    z = np.asarray(as_positive(depth, "depth", allow_inf=True))
+    if z.shape != img.shape[:2]:
+        raise ValueError(
+            f"depth must have shape {tuple(img.shape[:2])} (the image's rows and columns), got {tuple(z.shape)}"
+        )
+    return img, z
+
+
+def _levels(z, max_layers):
+    """The distinct depths of ``z``, the layers, refused when there are more than ``max_layers``."""
+    max_layers = as_int_at_least(max_layers, 1, "max_layers")
+    levels = np.unique(z)
+    if levels.size > max_layers:
+        raise ValueError(
+            f"depth must have at most max_layers={max_layers} distinct values, got "
+            f"{levels.size}; quantize the depth map into layers first"
+        )
+    return levels
 
 
 def _layer_stack(planes, where):
@@ -807,20 +818,8 @@ class _DepthLayers:
     """
 
     def __init__(self, image, depth, max_diameter, *, max_layers=64):
-        img = as_float_array(image, "image")
-        if img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
-            raise ValueError(f"image must have shape (H, W) or (H, W, C), got {tuple(img.shape)}")
-        z = np.asarray(as_positive(depth, "depth", allow_inf=True))
-        if z.shape != img.shape[:2]:
-            raise ValueError(
-                f"depth must have shape {tuple(img.shape[:2])} (the image's rows and columns), got {tuple(z.shape)}"
-            )
-        self.levels = np.unique(z)
-        if self.levels.size > as_int_at_least(max_layers, 1, "max_layers"):
-            raise ValueError(
-                f"depth must have at most max_layers={max_layers} distinct values, got "
-                f"{self.levels.size}; quantize the depth map into layers first"
-            )
+        img, z = _scene(image, depth)
+        self.levels = _levels(z, max_layers)
         self.grey = img.ndim == 2
         work = img.astype(np.float64, copy=False)
         self.planes = work[..., None] if self.grey else work
