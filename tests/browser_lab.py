@@ -499,10 +499,10 @@ KERNEL_RUN = """async (code) => {
   return out;
 }"""
 
-# The picture a cell shows now, base64 PNG: the ipympl canvas, else the <img>.
+# The picture a cell shows now, base64 PNG: the page-drawn canvas or the ipympl canvas, else the <img>.
 PICTURE = """async (cell) => {
   const area = document.querySelectorAll('.jp-Cell')[cell].querySelector('.jp-Cell-outputArea');
-  const canvas = area.querySelector('.jupyter-matplotlib-canvas-div canvas');
+  const canvas = area.querySelector('.camcourse-live-canvas') || area.querySelector('.jupyter-matplotlib-canvas-div canvas');
   if (canvas) return canvas.toDataURL('image/png').split(',')[1];
   const img = area.querySelector('img');
   if (!img) return null;

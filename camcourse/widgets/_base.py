@@ -12,6 +12,7 @@ the ipywidgets layout. The package docstring says how these fit together.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import html
 import io
@@ -28,6 +29,7 @@ from matplotlib.image import AxesImage
 from matplotlib.text import Text
 
 from .._validate import as_int_in_range, as_scalar_in_range, as_vector
+from ._page import _Recorder, _Unsupported, _view_class
 
 FIGSIZE = (8.0, 3.5)
 _DPI = 100
@@ -241,6 +243,18 @@ class _LiveFrame:
         self._background = None
 
     def render(self, key=None):
+        """Leave the picture in the Agg buffer: the kept background (drawn again if ``key`` changed) and the dynamic artists."""
+        canvas = self.fig.canvas
+        if not self.background(key):
+            canvas.restore_region(self._background)
+        renderer = canvas.get_renderer()
+        for artist in self._order:
+            if not self._blit_image(artist, renderer):
+                artist.draw(renderer)  # draw() itself skips an invisible artist
+        self.fig.stale = False
+
+    def background(self, key=None):
+        """Draw and keep the background if there is none or ``key`` changed; True if it was drawn (it is then in the Agg buffer)."""
         canvas = self.fig.canvas
         if self._background is None or key != self._key:
             renderer = canvas.get_renderer()
@@ -257,13 +271,33 @@ class _LiveFrame:
             self._key = key
             self._maps, self._seen = {}, set()
             self.full_renders += 1
-        else:
-            canvas.restore_region(self._background)
-        renderer = canvas.get_renderer()
+            return True
+        return False
+
+    def record(self, origin=(0, 0)):
+        """The dynamic artists drawn into a :class:`~._page._Recorder` (after :meth:`background`), for the page view.
+
+        An image goes as its data pixels and index map; one that has no map
+        (not opaque, not nearest-neighbour, not axis-aligned) raises
+        :class:`~._page._Unsupported`, as does anything the recorder cannot keep.
+        """
+        renderer = self.fig.canvas.get_renderer()
+        recorder = _Recorder(renderer, origin)
         for artist in self._order:
-            if not self._blit_image(artist, renderer):
-                artist.draw(renderer)  # draw() itself skips an invisible artist
+            if isinstance(artist, AxesImage):
+                if not artist.get_visible():
+                    continue
+                rgba = _opaque_rgba(artist)
+                place = rgba is not None and (id(artist), rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
+                if place and place not in self._maps:
+                    self._maps[place] = self._index_map(artist, renderer, rgba)
+                if not place or self._maps[place] is None:
+                    raise _Unsupported(f"image {artist!r}")
+                recorder.image(rgba, self._maps[place])
+            else:
+                artist.draw(recorder)
         self.fig.stale = False
+        return recorder
 
     # --- images: nearest-neighbour pictures copied by index maps ---------------------
     def _blit_image(self, artist, renderer):
@@ -534,6 +568,8 @@ class Explorer:
         self._controls = {}
         self._widget = None
         self._view = None  # the ipywidgets.Image of the inline backend
+        self._page = None  # the page-drawn view (._page), when the figure allows it
+        self._page_sent = None  # the live frame's full_renders when the page got its background
         self._live = None  # the _LiveFrame, made on the first live picture
         self._syncing = False
         self._pending = {}  # control -> latest value, not drawn yet
@@ -656,7 +692,14 @@ class Explorer:
             self._controls = self._make_controls()
             for name, control in self._controls.items():
                 control.observe(lambda change, name=name: self._on_control(name, change["new"]), names="value")
-            if _canvas_is_widget(self.fig):
+            try:
+                background, frame = self._page_state(level=6)
+            except _Unsupported:
+                background = frame = None
+            if frame is not None:
+                # The page draws the moving artists itself (._page), under either backend.
+                self._page = view = _view_class()(background=background, frame=frame)
+            elif _canvas_is_widget(self.fig):
                 view = self.fig.canvas
                 # The view's own requests for a picture (when it opens, after a
                 # resize) get the live picture too: without the readouts, which
@@ -681,7 +724,10 @@ class Explorer:
             self._sync_controls()
             # The first picture is the one a saved notebook keeps in its widget
             # state: made once, so at the default (smaller) zlib level.
-            self._refresh(level=6)
+            if self._page is None:
+                self._refresh(level=6)
+            elif self._readout_view is not None:
+                self._readout_view.value = self.readout_html()
         return self._widget
 
     # --- plumbing ----------------------------------------------------------------------
@@ -733,6 +779,22 @@ class Explorer:
     @_serialised
     def _refresh(self, level=_PNG_LEVEL):
         """Bring the live picture up to date (nothing to do before the widget exists on Agg)."""
+        if self._page is not None:
+            try:
+                background, frame = self._page_state(level)
+            except _Unsupported:
+                # Something the page cannot draw came up: send the whole picture as the background.
+                self._live_render()
+                background, frame = self._live_pixels_png(level), {"width": 0, "height": 0, "ops": [], "buffers": []}
+                self._live.invalidate()
+            with self._page.hold_sync():
+                if background is not None:
+                    self._page.background = background
+                self._page.frame = frame
+            if self._readout_view is not None:
+                self._readout_view.value = self.readout_html()
+            self.updates_drawn += 1
+            return
         ipympl = _canvas_is_widget(self.fig)
         if not ipympl and self._view is None:
             return
@@ -750,8 +812,9 @@ class Explorer:
             self._readout_view.value = self.readout_html()
         self.updates_drawn += 1
 
-    def _live_render(self):
-        """Leave the current picture in the Agg buffer, redrawing only what moved, without the readouts."""
+    @contextlib.contextmanager
+    def _without_readouts(self):
+        """The live frame (made on first use), with the readouts hidden meanwhile: the page shows them in HTML."""
         if self._live is None:
             moving = [a for a in self.artists.values() if all(a is not r for r in self._readouts.values())]
             self._live = _LiveFrame(self.fig, moving)
@@ -759,14 +822,42 @@ class Explorer:
         for a in self._readouts.values():
             a.set_visible(False)
         try:
-            drawn = self._live.full_renders
-            self._live.render(self._static_key())
-            if self.crop is None or self._live.full_renders != drawn:
-                self.crop = self._content_crop(self.crop)
+            yield self._live
         finally:
             for name, a in self._readouts.items():
                 a.set_visible(shown[name])
-        self.fig.stale = False
+            self.fig.stale = False
+
+    def _live_render(self):
+        """Leave the current picture in the Agg buffer, redrawing only what moved, without the readouts."""
+        with self._without_readouts() as live:
+            drawn = live.full_renders
+            live.render(self._static_key())
+            if self.crop is None or live.full_renders != drawn:
+                self.crop = self._content_crop(self.crop)
+
+    def _page_state(self, level=_PNG_LEVEL):
+        """The page view's new state: (background PNG, or None if it is unchanged; frame).
+
+        The background (the figure without its moving artists, cropped) is
+        encoded only when it was drawn again; the frame is the moving
+        artists recorded in the crop's pixels (:meth:`_LiveFrame.record`).
+        """
+        with self._without_readouts() as live:
+            background = None
+            drew = live.background(self._static_key())
+            if drew or self.crop is None:
+                self.crop = self._content_crop(self.crop)
+            if drew or live.full_renders != self._page_sent:
+                if not drew:  # drawn for live_png() meanwhile: the buffer may hold the moving artists
+                    self.fig.canvas.restore_region(live._background)
+                self._page_sent = live.full_renders
+                rows, cols = self.crop
+                pixels = np.asarray(self.fig.canvas.buffer_rgba())[rows, cols]
+                background = _encode_png(pixels, level, drop_alpha=level >= 6)
+            rows, cols = self.crop
+            recorder = live.record((rows.start, cols.start))
+        return background, recorder.frame(cols.stop - cols.start, rows.stop - rows.start)
 
     def _content_crop(self, previous=None):
         """Rows and columns of the figure that hold something besides the readouts (a few pixels of margin).
