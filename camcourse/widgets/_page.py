@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backend_bases import GraphicsContextBase, RendererBase
 from matplotlib.path import Path as MplPath
+from matplotlib.transforms import Affine2D
 
 _ESM = Path(__file__).with_name("_page.js")
 
@@ -172,6 +173,24 @@ class _Recorder(RendererBase):
         op["at"] = self._put(at, np.full(len(at), MplPath.MOVETO))
         self.ops.append(op)
 
+    def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+        """Text as its glyphs' outlines (as ``RendererBase`` draws it), the outlines kept per string and font."""
+        features = language = None
+        if mtext is not None:
+            features, language = mtext.get_fontfeatures(), mtext.get_language()
+        font = (tuple(prop.get_family()), prop.get_slant(), prop.get_variant(), prop.get_weight())
+        font += (prop.get_stretch(), prop.get_size(), prop.get_file(), prop.get_math_fontfamily())
+        key = (s, ismath, font, tuple(features) if features else None, language)
+        glyphs = _GLYPHS.get(key)
+        if glyphs is None:
+            if len(_GLYPHS) >= 512:
+                _GLYPHS.clear()
+            verts, codes = self._text2path.get_text_path(prop, s, ismath=ismath, features=features, language=language)
+            glyphs = _GLYPHS[key] = MplPath(verts, codes)
+        scale = self.points_to_pixels(prop.get_size_in_points()) / self._text2path.FONT_SCALE
+        gc.set_linewidth(0.0)
+        self.draw_path(gc, glyphs, Affine2D().scale(scale).rotate_deg(angle).translate(x, y), rgbFace=gc.get_rgb())
+
     def draw_image(self, gc, x, y, im, transform=None):
         raise _Unsupported("an image that is not an opaque nearest-neighbour picture")
 
@@ -234,3 +253,6 @@ def _view_class():
 
 
 _VIEW = None
+# Glyph outlines of the strings drawn, by string and font: an explorer's moving
+# texts repeat (TextToPath costs about 1 ms per string).
+_GLYPHS: dict = {}
