@@ -102,6 +102,11 @@ def widget_still(model_id: str, models: dict) -> tuple[str, int]:
                 if buf.get("path") == ["value"] and buf.get("encoding", "base64") == "base64":
                     fmt = state.get("format", "png")
                     pictures.append(_image_tag(f"image/{'svg+xml' if fmt == 'svg' else fmt}", buf["data"], "explorer"))
+        elif name == "AnyModel" and any(buf.get("path") == ["still"] for buf in model.get("buffers", [])):
+            # An explorer's page-drawn view (camcourse.widgets._page): its whole first picture.
+            for buf in model.get("buffers", []):
+                if buf.get("path") == ["still"] and buf.get("encoding", "base64") == "base64":
+                    pictures.append(_image_tag("image/png", buf["data"], "explorer"))
         elif name == "MPLCanvasModel" and state.get("_data_url"):
             pictures.append(f'<img alt="explorer" src="{html.escape(state["_data_url"])}"/>')
         elif state.get("description") and "value" in state and not isinstance(state["value"], (dict, list)):

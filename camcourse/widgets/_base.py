@@ -698,7 +698,9 @@ class Explorer:
                 background = frame = None
             if frame is not None:
                 # The page draws the moving artists itself (._page), under either backend.
-                self._page = view = _view_class()(background=background, frame=frame)
+                self._live_render()
+                still = self._live_pixels_png(level=6)
+                self._page = view = _view_class()(background=background, frame=frame, still=still)
             elif _canvas_is_widget(self.fig):
                 view = self.fig.canvas
                 # The view's own requests for a picture (when it opens, after a

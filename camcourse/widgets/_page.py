@@ -247,6 +247,9 @@ def _view_class():
             _esm = traitlets.Unicode(_ESM.read_text()).tag(sync=True)
             background = traitlets.Bytes(b"").tag(sync=True)
             frame = traitlets.Dict({}).tag(sync=True)
+            # The whole first picture, for a reader without the JavaScript (the
+            # course website's still of a saved notebook); the page never draws it.
+            still = traitlets.Bytes(b"").tag(sync=True)
 
         _VIEW = LivePage
     return _VIEW
