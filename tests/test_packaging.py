@@ -75,9 +75,43 @@ def test_roles_share_the_test_locks_versions(role):
         assert version in candidates, f"locks/{role}.txt pins {key[0]}=={version}, locks/test.txt {sorted(candidates)}"
 
 
+def test_widgets_extra_installs_what_the_explorers_import():
+    """Each distribution camcourse.widgets imports (anywidget for the page view) comes with the extra."""
+    import ast
+    import sys
+    from importlib import metadata
+
+    imported = set()
+    for path in (ROOT / "camcourse" / "widgets").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.split(".")[0])
+    imported -= set(sys.stdlib_module_names) | {"__future__", "camcourse"}
+    assert {"anywidget", "ipywidgets", "matplotlib"} <= imported, sorted(imported)
+    # What the widgets extra installs: its requirements and theirs, as the installed metadata says.
+    todo = [
+        Requirement(r)
+        for r in PYPROJECT["project"]["dependencies"] + PYPROJECT["project"]["optional-dependencies"]["widgets"]
+    ]
+    installed = set()
+    while todo:
+        req = todo.pop()
+        name = canonicalize_name(req.name)
+        if name in installed or (req.marker is not None and not req.marker.evaluate({"extra": ""})):
+            continue
+        installed.add(name)
+        todo += [Requirement(r) for r in metadata.requires(name) or []]
+    providers = metadata.packages_distributions()
+    for module in sorted(imported):
+        dists = {canonicalize_name(d) for d in providers.get(module, [])}
+        assert dists & installed, f"camcourse.widgets imports {module} ({sorted(dists)}): not in the widgets extra"
+
+
 def test_students_do_not_install_the_test_stack():
     lab = names(read_lock(ROOT / "locks" / "lab.txt"))
-    assert {"jupyterlab", "ipywidgets", "ipympl", "jupyterlab-rise"} <= lab
+    assert {"jupyterlab", "ipywidgets", "ipympl", "anywidget", "jupyterlab-rise"} <= lab
     assert not lab & TEST_TOOLS, sorted(lab & TEST_TOOLS)
     assert "sphinx" not in lab
     grade = names(read_lock(ROOT / "locks" / "grade.txt"))
@@ -170,6 +204,7 @@ def test_student_edition_has_the_course(edition):
         "locks/lab.txt",
         "camcourse/grading/checks.py",
         "camcourse/camera.py",
+        "camcourse/widgets/_page.js",
         "binder/requirements.txt",
     ):
         assert (edition / name).is_file(), name
@@ -291,6 +326,15 @@ def test_wheel_carries_the_course_and_the_licences(wheel):
     assert lectures and lectures <= names
     assert {f"camcourse/_course/exercises/{p.name}" for p in (ROOT / "exercises").glob("*.ipynb")} <= names
     assert "camcourse/py.typed" in names and "camcourse/_course/docs/conventions.md" in names
+    # Every file of the package, the modules and what they read at run time: the explorers' page
+    # view (widgets/_page.js), the JupyterLab settings (data/*.json), the sample photographs.
+    package = {
+        f"camcourse/{p.relative_to(ROOT / 'camcourse').as_posix()}"
+        for p in (ROOT / "camcourse").rglob("*")
+        if p.is_file() and not {"__pycache__", "_course"} & set(p.parts) and p.suffix != ".pyc"
+    }
+    assert "camcourse/widgets/_page.js" in package
+    assert not sorted(package - names), f"the wheel lacks {sorted(package - names)}"
     assert not [n for n in names if "source/" in n or n.startswith("tests/")]
     assert any(n.endswith(".dist-info/licenses/LICENSE-content") for n in names)
     assert "License-Expression: MIT AND CC-BY-4.0" in meta
@@ -344,8 +388,24 @@ def test_fresh_venv_from_the_wheel_inits_and_serves_the_course(wheel, tmp_path):
         [bin_ / "jupyter", "labextension", "list"], env=env, capture_output=True, text=True, timeout=120
     )
     listed = extensions.stdout + extensions.stderr
-    for name in ("@jupyter-widgets/jupyterlab-manager", "jupyter-matplotlib", "jupyterlab-rise"):
+    for name in ("@jupyter-widgets/jupyterlab-manager", "jupyter-matplotlib", "anywidget", "jupyterlab-rise"):
         assert name in listed, listed
+    # The explorers' live picture is the page view (anywidget and the wheel's widgets/_page.js).
+    page = subprocess.run(
+        [
+            bin_ / "python",
+            "-c",
+            "from camcourse import widgets; ex = widgets.DistortionExplorer(); ex.widget; "
+            "print(type(ex._page).__name__, len(ex._page._esm) > 0)",
+        ],
+        cwd=work,
+        env={**env, "MPLBACKEND": "Agg"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert page.returncode == 0, page.stderr
+    assert page.stdout.split() == ["LivePage", "True"], page.stdout
 
     port, token = _free_port(), secrets.token_hex(16)
     lab = subprocess.Popen(
