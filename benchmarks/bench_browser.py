@@ -9,8 +9,9 @@ under the inline backend (a PNG per update) and once under ipympl
 - key press: ``PRESSES`` presses of the arrow keys on its first slider, each
   timed from the ``keydown`` event to the first new picture in the cell's
   output (an ``<img>`` seen by a MutationObserver and decoded, up to the
-  frame that paints it, or the ipympl canvas drawn into); median and 95th
-  percentile.
+  frame that paints it, or a canvas drawn into, up to the next frame too:
+  the explorers' page-drawn view, which draws its background into its
+  canvas first on every update, or ipympl's); median and 95th percentile.
 - drag: ``DRAGS`` drags of the handle, 20 mouse moves 16 ms apart (a burst
   of slider events at 60 Hz); the time from the last input event (the
   release) to the last picture, and how many pictures the burst produced.

@@ -262,8 +262,9 @@ COUNT_WIDGETS = """() => {
 
 # Timestamps (performance.now(), ms) of the user's input and of every new picture
 # in each cell's output area: an <img> that arrived (MutationObserver) and has
-# been decoded, up to the next animation frame (the one that paints it), or an
-# ipympl canvas that was drawn into, up to the next frame too. A picture replaced before it decoded never
+# been decoded, up to the next animation frame (the one that paints it), or a
+# canvas that was drawn into (drawImage: the explorers' page-drawn view, which
+# starts every frame by drawing its background, or ipympl's), up to the next frame too. A picture replaced before it decoded never
 # reached the screen and is not counted.
 INSTALL_PROBES = """() => {
   const L = window.__lat = {keys: [], moves: [], pics: []};

@@ -29,22 +29,28 @@ its numeric readouts.
 
 Backends
 --------
-Both notebook modes are supported, and the mode is picked when the explorer is
-made:
+The explorer's figure follows the notebook's mode, picked when the explorer
+is made:
 
 - ``%matplotlib widget`` (ipympl): the figure is made with
   ``matplotlib.pyplot.figure`` (inside ``pyplot.ioff()``, so it is not shown a
-  second time at the end of the cell) and ``fig.canvas``, an ipywidget, is
-  placed in the layout. An update redraws into the canvas and pushes the
-  picture (``canvas.blit``) from the same kernel call, without the round trip
-  through the browser that ``draw_idle`` costs.
+  second time at the end of the cell); ``explorer.fig.canvas`` is ipympl's
+  canvas, which shows the figure with ipympl's tools when displayed on its own;
 - any other backend (inline, Agg in tests): the figure is a plain
-  ``matplotlib.figure.Figure`` with an Agg canvas, not registered with pyplot,
-  and the layout holds an ``ipywidgets.Image`` whose value (a PNG, sent as a
-  binary buffer) is replaced after each update; the browser only swaps the
-  ``src`` of one ``<img>``. Setting the widget's state sends no display
-  message from the cell, so the saved notebook holds only the widget view
-  (and the PNG in the widget state).
+  ``matplotlib.figure.Figure`` with an Agg canvas, not registered with pyplot.
+
+Either way the live picture in the layout is drawn by the page itself
+(:mod:`._page`, an ``anywidget``): the figure without its moving artists is
+sent once, as a PNG, and each update sends only the moving artists, as the
+paths matplotlib would draw (a few kB), which the page draws on a canvas in
+the task that receives them. A figure whose moving artists the page cannot
+draw (a hatch, say) falls back to a picture redrawn after each update: a PNG
+in an ``ipywidgets.Image`` (whose ``src`` the browser swaps), or, under
+ipympl, its canvas, to which an update pushes the picture (``canvas.blit``)
+from the same kernel call. Setting the widgets' state sends no display
+message from the cell, so the saved notebook holds only the widget view
+(and the pictures in the widget state: for the page view, also the whole
+first picture, which the course website shows).
 
 Either way the layout's text repr is the explorer's repr (short and
 deterministic, for ``nbval``), not the default repr of the widget tree, which
@@ -54,36 +60,42 @@ copy for readers without a kernel) is a complete, ordinary drawing.
 Live pictures
 -------------
 Measured in Chromium (``benchmarks/bench_browser.py``), the time from a key
-press to new pixels went mostly to drawing the whole figure, encoding it and
-rebuilding the page's output. So an update of a live explorer:
+press to new pixels went mostly to drawing the whole figure, encoding it,
+and the page loading and decoding a new PNG (about 20 ms more than a line of
+text on the course's 2-core machine). So an update of a live explorer:
 
 - redraws only what moves: the figure without ``explorer.artists`` is drawn
-  once and kept as a background; an update restores it and draws the
-  artists, plus any fixed artist above and overlapping them, in the figure's
-  own order (:class:`_LiveFrame`). Limits, titles, 3-D view or figure size
-  changing (:meth:`Explorer._static_key`) redraw the background, so the
-  explorers keep them fixed while a slider moves (the Bayer zoom magnifies
-  its crop within a fixed frame); fixed texts sit below the moving lines
-  (zorder 1) and moving labels are glyph markers, made once;
-- copies its images rather than drawing them: an opaque image shown
-  nearest-neighbour puts each data pixel's colour on the screen pixels
-  that matplotlib assigns to it, and that assignment, found once per
-  placement by drawing an image whose colours number its pixels, is a row
-  and a column index per screen pixel (``_LiveFrame._blit_image``: the
-  same pixels, tests/test_widgets.py; 0.2-0.4 ms instead of 2-5 ms of drawing);
+  once and kept as a background; an update draws the artists, plus any
+  fixed artist above and overlapping them, in the figure's own order
+  (:class:`_LiveFrame`). Limits, titles, 3-D view or figure size changing
+  (:meth:`Explorer._static_key`) redraw the background, so the explorers
+  keep them fixed while a slider moves (the Bayer zoom magnifies its crop
+  within a fixed frame); fixed texts sit below the moving lines (zorder 1)
+  and moving labels are glyph markers, made once;
+- sends those artists as drawing operations, not pixels (:mod:`._page`): a
+  renderer records the paths, markers and glyph outlines matplotlib asks it
+  to draw, in canvas pixels with their colours, widths, dashes and clip
+  boxes, and the page draws them over the background with the canvas API;
+- sends its images as their data pixels: an opaque image shown
+  nearest-neighbour puts each data pixel's colour on the screen pixels that
+  matplotlib assigns to it, and that assignment, found once per placement by
+  drawing an image whose colours number its pixels, is a row and a column
+  index per screen pixel (``_LiveFrame._index_map``); the page gathers the
+  pixels by it (the same pixels as matplotlib's, tests/test_widgets.py), and
+  the PNG views copy them into the Agg buffer the same way;
 - leaves out the readouts: the figure texts among ``explorer.artists``
-  (the numbers that change on every update, which FreeType would lay out
-  and render glyph by glyph on each redraw) are shown as HTML beside the
+  (the numbers that change on every update) are shown as HTML beside the
   picture, and the picture is cropped to what the figure draws besides them
   (``explorer.crop``); the static figure keeps them;
-- encodes the PNG straight from the Agg buffer, with its own writer
-  (unfiltered rows, zlib level 1: a third of the time of Pillow's encoder
-  for about the same size), also for ipympl's pushed pictures;
 - is coalesced: control changes arriving while an update runs are merged,
   and only the latest values are drawn next. Across the comm, ipywidgets
   already keeps at most one change per control in flight and sends the
   latest when it finishes, so after a drag the final value is drawn at most
   one update after the release.
+
+The PNG views (the fallback) encode the picture straight from the Agg
+buffer with their own writer (unfiltered rows, zlib level 1: a third of the
+time of Pillow's encoder for about the same size).
 
 Figures are 8 x 3.5 inches at 100 dpi, shown at their natural size (one
 figure pixel per CSS pixel), so that an update, drawing included, takes a few
