@@ -163,8 +163,9 @@ class _Recorder(RendererBase):
         at = at[np.isfinite(at).all(axis=1)]
         if not len(at):
             return
-        # Agg puts a marker at whole pixels (its positions are rounded before drawing).
-        at = np.floor(self._canvas(at) + 0.5)
+        # Agg puts a marker at the centre of the pixel its position rounds to
+        # (compared with Agg's own drawing, a marker at the corner is half a pixel off).
+        at = np.floor(self._canvas(at) + 0.5) + 0.5
         mark = marker_path.cleaned(transform=marker_trans, remove_nans=True, curves=True)
         mxy = np.array(mark.vertices[:-1], dtype=np.float64)
         mxy[:, 1] *= -1  # relative to the position, y down
