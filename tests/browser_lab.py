@@ -518,6 +518,25 @@ def kernel_run(page, code: str) -> str:
     return page.evaluate(KERNEL_RUN, code)
 
 
+def off_fraction(shown, ref, levels: int = 24) -> float:
+    """Fraction of pixels where two (H, W, 3) pictures differ, after a 3 x 3 mean: more than ``levels`` in a channel.
+
+    The explorers' live view is drawn by the browser's canvas, whose
+    antialiasing and glyph outlines differ from Agg's at edge pixels (up to
+    about a pixel); averaged over 3 x 3 pixels the two agree within 24 levels
+    but at about 0.1% of the pixels (tests/test_browser.py), while a wrong,
+    missing or displaced artist differs over far more.
+    """
+    import numpy as np
+
+    def mean3(a):
+        a = np.pad(np.asarray(a, dtype=float), ((1, 1), (1, 1), (0, 0)), mode="edge")
+        h, w = a.shape[0] - 2, a.shape[1] - 2
+        return sum(a[dy : dy + h, dx : dx + w] for dy in range(3) for dx in range(3)) / 9.0
+
+    return float((np.abs(mean3(shown) - mean3(ref)).max(axis=-1) > levels).mean())
+
+
 def picture(page, cell: int) -> bytes | None:
     import base64
 

@@ -112,8 +112,8 @@ def test_distortion_explorer_in_jupyterlab(tmp_path):
 
 # The kernel prints the explorer's k1 and an independent full drawing at its
 # current settings (a fresh explorer, canvas.draw()), without the readout
-# (the live view shows it as HTML) and, inline, cropped as the live picture
-# is; base64 PNG.
+# (the live view shows it as HTML) and cropped as the live picture is (the
+# page-drawn view and the inline PNG; ipympl's canvas shows it whole); base64 PNG.
 REFERENCE = """
 import base64, numpy as np
 from camcourse import widgets
@@ -121,7 +121,7 @@ ref = widgets.DistortionExplorer(**ex.params)
 ref.artists["label"].set_visible(False)
 ref.fig.canvas.draw()
 pixels = np.asarray(ref.fig.canvas.buffer_rgba())
-if ex._view is not None:
+if ex._view is not None or ex._page is not None:
     pixels = pixels[ex.crop]
 print(repr(float(ex.params["k1"])), ex.updates_drawn)
 print(base64.b64encode(widgets._encode_png(np.ascontiguousarray(pixels))).decode())
@@ -129,14 +129,20 @@ ref.close()
 """
 
 
-@pytest.mark.parametrize("backend", ["inline", "widget"])
+@pytest.mark.parametrize("backend", ["inline", "widget", "widget-picture"])
 def test_drag_ends_on_the_picture_of_the_final_value(tmp_path, backend):
-    """A burst of slider events: pictures arrive, the last is the final value's, at most 2 follow the release."""
+    """A burst of slider events: pictures arrive, the last is the final value's, at most 2 follow the release.
+
+    Under both backends with the page-drawn view, and with the picture view
+    under ipympl (its canvas in the layout, ``Explorer.live_view = "picture"``).
+    """
     from PIL import Image
 
-    nb = browser_lab.code_notebook(
-        [f"%matplotlib {backend}\nfrom camcourse import widgets", "ex = widgets.DistortionExplorer()\nex.widget"]
-    )
+    mode, _, view = backend.partition("-")
+    setup = f"%matplotlib {mode}\nfrom camcourse import widgets"
+    if view:
+        setup += f"\nwidgets.Explorer.live_view = {view!r}"
+    nb = browser_lab.code_notebook([setup, "ex = widgets.DistortionExplorer()\nex.widget"])
     console_errors = []
     with browser_lab.Lab(tmp_path, {"drag.ipynb": nb}) as lab, playwright_sync.sync_playwright() as p:
         browser = lab.launch(p)
@@ -176,8 +182,8 @@ def test_drag_ends_on_the_picture_of_the_final_value(tmp_path, backend):
             got = np.asarray(Image.open(io.BytesIO(shown)).convert("RGB"), dtype=int)
             start = np.asarray(Image.open(io.BytesIO(first)).convert("RGB"), dtype=int)
             assert got.shape == ref.shape and ref.shape[1] >= 700, (got.shape, ref.shape)
-            off = (np.abs(got - ref).max(axis=-1) > 16).mean()
-            moved = (np.abs(start - ref).max(axis=-1) > 16).mean()
+            off = browser_lab.off_fraction(got, ref)
+            moved = browser_lab.off_fraction(start, ref)
             assert off < 0.002, f"the last picture is not the final value's drawing ({off:.4f} of pixels differ)"
             assert moved > 0.01, "the drag did not change the picture"
             errors = page.evaluate("() => window.__errors")

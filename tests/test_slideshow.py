@@ -64,14 +64,14 @@ ON_SLIDE = """(cell) => {
   if (!c || !c.closest('section.present')) return 'not on the current slide';
   const area = c.querySelector('.jp-Cell-outputArea');
   if (!area.querySelector('.jupyter-widgets .widget-slider .noUi-handle')) return 'no slider';
-  if (!area.querySelector('img, .jupyter-matplotlib-canvas-div canvas')) return 'no picture';
+  if (!area.querySelector('img, .camcourse-live-canvas, .jupyter-matplotlib-canvas-div canvas')) return 'no picture';
   return 'ok';
 }"""
 
 # In the kernel: the explorer's first slider's parameter value, and an independent
 # drawing of a fresh explorer with the same settings (full canvas.draw()), base64 PNG.
 # As the explorer shows it: its text label is HTML beside the picture, not drawn, and
-# the inline backend's picture is cropped to the drawing (``crop``). The fresh explorer
+# the live picture is cropped to the drawing (``crop``: the page-drawn view, the inline PNG). The fresh explorer
 # draws on a plain Agg figure, also under ipympl: a canvas widget would have views in the
 # pages, which ask for pictures of it on their own, in another thread of the kernel
 # (the slideshow's page is served on a subshell), while it is drawn here.
@@ -89,7 +89,7 @@ if "label" in _ref.artists:
     _ref.artists["label"].set_visible(False)
 _ref.fig.canvas.draw()
 _pixels = np.asarray(_ref.fig.canvas.buffer_rgba())
-if {var}._view is not None:
+if {var}._view is not None or {var}._page is not None:
     _pixels = _pixels[{var}.crop]
 _buf = io.BytesIO()
 Image.fromarray(np.ascontiguousarray(_pixels)).save(_buf, format="png")
@@ -159,7 +159,7 @@ def settled_off(page, cell: int, ref, seconds: float = 10, label: str = "picture
         png = browser_lab.picture(page, cell)
         shown = _rgb(png)
         assert shown.shape == ref.shape, (shown.shape, ref.shape)
-        off = (np.abs(shown - ref).max(axis=-1) > 16).mean()
+        off = browser_lab.off_fraction(shown, ref)
         if off < 0.002:
             return off, png
         if time.monotonic() > deadline:
@@ -230,7 +230,7 @@ def check_explorer_in_slideshow(
             off, shown_png = settled_off(slides, cell, ref)
             (ARTIFACTS / f"slideshow-{Path(name).stem}-shown.png").write_bytes(shown_png)
             (ARTIFACTS / f"slideshow-{Path(name).stem}-reference.png").write_bytes(ref_png)
-            moved = (np.abs(start - ref).max(axis=-1) > 16).mean()
+            moved = browser_lab.off_fraction(start, ref)
             assert off < 0.002, f"the slide does not show the final value's drawing ({off:.4f} of pixels differ)"
             assert moved > 0.005, f"the picture did not change ({moved:.4f} of pixels differ)"
             errors = page.evaluate("() => window.__errors")
@@ -280,6 +280,7 @@ import numpy as np
 from PIL import Image
 from camcourse import widgets as w
 assert w.ipympl_active()
+w.Explorer.live_view = "picture"  # ipympl's canvas in the layout, the view these pictures are for
 ex = w.DistortionExplorer()
 ex.widget
 c = ex.fig.canvas

@@ -50,7 +50,10 @@ ipympl, its canvas, to which an update pushes the picture (``canvas.blit``)
 from the same kernel call. Setting the widgets' state sends no display
 message from the cell, so the saved notebook holds only the widget view
 (and the pictures in the widget state: for the page view, also the whole
-first picture, which the course website shows).
+first picture, which the course website shows). ``Explorer.live_view =
+"picture"`` (set on the class, before the explorer's widget is made) brings
+back the picture views: under ipympl, its canvas with ipympl's zoom, pan and
+3-D rotation by mouse.
 
 Either way the layout's text repr is the explorer's repr (short and
 deterministic, for ``nbval``), not the default repr of the widget tree, which

@@ -550,6 +550,11 @@ class Explorer:
     ValueError: DistortionExplorer has no parameter 'k3'; expected one of k1, k2, crop, half_field, resolution
     """
 
+    # How the layout shows the live picture: "page", drawn by the page from the
+    # moving artists (._page; a picture instead if the figure needs it), or
+    # "picture", the figure redrawn and sent whole after each update (a PNG, or
+    # under ipympl its canvas, with ipympl's zoom, pan and 3-D rotation by mouse).
+    live_view = "page"
     figsize = FIGSIZE
     # Pixels per inch of the figure: at most about 840 pixels across, the width
     # JupyterLab gives an output at its usual size, so that the page shows the
@@ -692,10 +697,14 @@ class Explorer:
             self._controls = self._make_controls()
             for name, control in self._controls.items():
                 control.observe(lambda change, name=name: self._on_control(name, change["new"]), names="value")
-            try:
-                background, frame = self._page_state(level=6)
-            except _Unsupported:
-                background = frame = None
+            background = frame = None
+            if self.live_view == "page":
+                try:
+                    background, frame = self._page_state(level=6)
+                except _Unsupported:
+                    pass
+            elif self.live_view != "picture":
+                raise ValueError(f"live_view must be 'page' or 'picture', got {self.live_view!r}")
             if frame is not None:
                 # The page draws the moving artists itself (._page), under either backend.
                 self._live_render()
