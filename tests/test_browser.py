@@ -5,10 +5,12 @@ the widget manager renders the explorer, that moving a slider reaches the
 kernel, and that the figure on screen changes. The first test does that on
 ``notebooks/02-lens-distortion.ipynb`` and saves screenshots under
 ``test-artifacts/``. The second drags a slider in a burst of events, under both
-backends (inline PNG and ipympl), and checks that pictures arrive, that the
-last one is the drawing of the slider's final value, and that at most two
-pictures follow the release (the update in flight, then the latest value:
-intermediate values are dropped). Times are printed by
+backends with the page-drawn view and under ipympl with its canvas (the
+picture view), and checks that pictures arrive, that the last one is the
+drawing of the slider's final value (after a 3 x 3 mean: the browser's
+canvas antialiases edges a little differently from Agg), and that at most
+two pictures follow the release (the update in flight, then the latest
+value: intermediate values are dropped). Times are printed by
 ``benchmarks/bench_browser.py``, never asserted. The tests skip when Chromium
 or Playwright is missing (``.ci/run`` installs Chromium with apt-get).
 """
