@@ -709,7 +709,13 @@ class Explorer:
                 # The page draws the moving artists itself (._page), under either backend.
                 self._live_render()
                 still = self._live_pixels_png(level=6)
-                self._page = view = _view_class()(background=background, frame=frame, still=still)
+                self._page = view = _view_class()(
+                    background=background,
+                    frame=frame,
+                    still=still,
+                    readout=self.readout_html(),
+                    readout_beside=self._readouts_beside,
+                )
             elif _canvas_is_widget(self.fig):
                 view = self.fig.canvas
                 # The view's own requests for a picture (when it opens, after a
@@ -725,7 +731,7 @@ class Explorer:
             per_column = 4 if len(boxes) > 6 else 3
             columns = [w.VBox(boxes[i : i + per_column]) for i in range(0, len(boxes), per_column)]
             children = [w.HBox(columns), view]
-            if self._readouts:
+            if self._readouts and self._page is None:  # the page view shows them itself
                 self._readout_view = w.HTML()
                 if self._readouts_beside:
                     children[1] = w.HBox([view, self._readout_view])
@@ -737,8 +743,6 @@ class Explorer:
             # state: made once, so at the default (smaller) zlib level.
             if self._page is None:
                 self._refresh(level=6)
-            elif self._readout_view is not None:
-                self._readout_view.value = self.readout_html()
         return self._widget
 
     # --- plumbing ----------------------------------------------------------------------
@@ -798,12 +802,12 @@ class Explorer:
                 self._live_render()
                 background, frame = self._live_pixels_png(level), {"width": 0, "height": 0, "ops": [], "buffers": []}
                 self._live.invalidate()
+            # One message: the page draws the frame and writes the readouts in one task.
             with self._page.hold_sync():
                 if background is not None:
                     self._page.background = background
                 self._page.frame = frame
-            if self._readout_view is not None:
-                self._readout_view.value = self.readout_html()
+                self._page.readout = self.readout_html()
             self.updates_drawn += 1
             return
         ipympl = _canvas_is_widget(self.fig)

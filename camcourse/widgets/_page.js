@@ -93,8 +93,17 @@ function draw(ctx, background, frame) {
 function render({ model, el }) {
   const canvas = document.createElement("canvas");
   canvas.className = "camcourse-live-canvas";
+  canvas.style.flex = "none";
+  const readout = document.createElement("div");
+  readout.className = "camcourse-live-readout";
+  readout.style.margin = "2px 8px";
   el.classList.add("camcourse-live");
-  el.appendChild(canvas);
+  el.style.display = "flex";
+  el.style.alignItems = "flex-start";
+  el.style.flexDirection = model.get("readout_beside") ? "row" : "column";
+  if (model.get("readout_beside")) el.append(canvas, readout);
+  else el.append(readout, canvas);
+  let shown = null;
   const ctx = canvas.getContext("2d");
   let background = null;
   let pending = Promise.resolve();
@@ -105,6 +114,8 @@ function render({ model, el }) {
       canvas.height = frame.height || 1;
     }
     draw(ctx, background, frame);
+    const html = model.get("readout");
+    if (html !== shown) { readout.innerHTML = html; shown = html; }
   };
   const load = () => {
     const png = model.get("background");
@@ -127,10 +138,12 @@ function render({ model, el }) {
   const onBackground = () => { backgroundChanged = true; schedule(); };
   model.on("change:background", onBackground);
   model.on("change:frame", schedule);
+  model.on("change:readout", schedule);
   pending = load().then(redraw);
   return () => {
     model.off("change:background", onBackground);
     model.off("change:frame", schedule);
+    model.off("change:readout", schedule);
     if (background && background.close) background.close();
   };
 }

@@ -251,6 +251,9 @@ def _view_class():
             # The whole first picture, for a reader without the JavaScript (the
             # course website's still of a saved notebook); the page never draws it.
             still = traitlets.Bytes(b"").tag(sync=True)
+            # The numeric readouts (HTML, Explorer.readout_html), beside the picture or above it.
+            readout = traitlets.Unicode("").tag(sync=True)
+            readout_beside = traitlets.Bool(False).tag(sync=True)
 
         _VIEW = LivePage
     return _VIEW
