@@ -29,31 +29,27 @@ its numeric readouts.
 
 Backends
 --------
-The explorer's figure follows the notebook's mode, picked when the explorer
-is made:
-
-- ``%matplotlib widget`` (ipympl): the figure is made with
-  ``matplotlib.pyplot.figure`` (inside ``pyplot.ioff()``, so it is not shown a
-  second time at the end of the cell); ``explorer.fig.canvas`` is ipympl's
-  canvas, which shows the figure with ipympl's tools when displayed on its own;
-- any other backend (inline, Agg in tests): the figure is a plain
-  ``matplotlib.figure.Figure`` with an Agg canvas, not registered with pyplot.
-
-Either way the live picture in the layout is drawn by the page itself
+Both notebook modes (inline and ``%matplotlib widget``) are supported, and
+an explorer looks and behaves the same in both: its figure is a plain
+``matplotlib.figure.Figure`` with an Agg canvas, not registered with pyplot,
+and the live picture in the layout is drawn by the page itself
 (:mod:`._page`, an ``anywidget``): the figure without its moving artists is
 sent once, as a PNG, and each update sends only the moving artists, as the
 paths matplotlib would draw (a few kB), which the page draws on a canvas in
 the task that receives them. A figure whose moving artists the page cannot
-draw (a hatch, say) falls back to a picture redrawn after each update: a PNG
-in an ``ipywidgets.Image`` (whose ``src`` the browser swaps), or, under
-ipympl, its canvas, to which an update pushes the picture (``canvas.blit``)
-from the same kernel call. Setting the widgets' state sends no display
+draw (a hatch, say) falls back to a PNG redrawn after each update, in an
+``ipywidgets.Image`` (whose ``src`` the browser swaps). Under ipympl no
+ipympl canvas is made: in the slideshow its page-side model, which nothing
+showed, still cost some key presses 100-250 ms (``bench_slideshow.py``). Setting the widgets' state sends no display
 message from the cell, so the saved notebook holds only the widget view
 (and the pictures in the widget state: for the page view, also the whole
 first picture, which the course website shows). ``Explorer.live_view =
-"picture"`` (set on the class, before the explorer's widget is made) brings
-back the picture views: under ipympl, its canvas with ipympl's zoom, pan and
-3-D rotation by mouse.
+"picture"`` (set on the class before the explorer is made) brings back the
+picture views: under ipympl the figure is then made with
+``matplotlib.pyplot.figure`` (inside ``pyplot.ioff()``, so it is not shown a
+second time at the end of the cell) and its canvas, an ipywidget, is the
+live view, with ipympl's zoom, pan and 3-D rotation by mouse; an update
+pushes the picture (``canvas.blit``) from the same kernel call.
 
 Either way the layout's text repr is the explorer's repr (short and
 deterministic, for ``nbval``), not the default repr of the widget tree, which

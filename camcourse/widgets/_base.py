@@ -70,9 +70,9 @@ def ipympl_active() -> bool:
     return "ipympl" in backend or backend == "widget"
 
 
-def _new_figure(figsize, dpi=_DPI):
-    """The figure of an explorer: a pyplot figure under ipympl, else a free Agg figure."""
-    if ipympl_active():
+def _new_figure(figsize, dpi=_DPI, pyplot=True):
+    """The figure of an explorer: a pyplot figure under ipympl (if ``pyplot``), else a free Agg figure."""
+    if pyplot and ipympl_active():
         import matplotlib.pyplot as plt
 
         # ioff: the canvas widget goes into the explorer's layout; without it
@@ -550,10 +550,12 @@ class Explorer:
     ValueError: DistortionExplorer has no parameter 'k3'; expected one of k1, k2, crop, half_field, resolution
     """
 
-    # How the layout shows the live picture: "page", drawn by the page from the
-    # moving artists (._page; a picture instead if the figure needs it), or
+    # How the layout shows the live picture, read when an explorer is made:
+    # "page", drawn by the page from the moving artists (._page; a PNG instead if
+    # the figure needs it), on a plain Agg figure under either backend; or
     # "picture", the figure redrawn and sent whole after each update (a PNG, or
-    # under ipympl its canvas, with ipympl's zoom, pan and 3-D rotation by mouse).
+    # under ipympl a pyplot figure's canvas, with ipympl's zoom, pan and 3-D
+    # rotation by mouse).
     live_view = "page"
     figsize = FIGSIZE
     # Pixels per inch of the figure: at most about 840 pixels across, the width
@@ -581,7 +583,7 @@ class Explorer:
         self._busy = False
         self._lock = threading.RLock()  # see _serialised
         self.updates_drawn = 0  # live pictures made (each coalesced batch of control moves makes one)
-        self.fig = _new_figure(self.figsize, self.dpi)
+        self.fig = _new_figure(self.figsize, self.dpi, pyplot=self.live_view == "picture")
         self._build()
         # Figure texts among the artists (the numeric readouts): the live view
         # shows them as HTML beside the picture, matplotlib draws them only in
