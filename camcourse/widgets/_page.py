@@ -107,13 +107,7 @@ class _Recorder(RendererBase):
         """A path in canvas pixels, NaN gaps as new subpaths, snapped as Agg snaps it."""
         clean = path.cleaned(transform=transform, remove_nans=True, curves=True)
         xy, codes = clean.vertices[:-1], clean.codes[:-1]  # without the final STOP
-        xy = self._canvas(xy)
-        if snap is not False and _rectilinear(xy, codes):
-            # Agg's PathSnapper: a rectilinear path of at most 1024 points is
-            # moved to pixel centres for an odd line width, pixel edges else.
-            offset = 0.5 if int(np.floor(stroke_width + 0.5)) % 2 else 0.0
-            xy = np.floor(xy + 0.5) + offset
-        return xy, codes
+        return _snapped(self._canvas(xy), codes, stroke_width, snap)[0], codes
 
     def _paint(self, gc, rgb_face):
         if gc.get_hatch() is not None:
@@ -128,7 +122,10 @@ class _Recorder(RendererBase):
             op["cap"], op["join"] = gc.get_capstyle(), gc.get_joinstyle()
             offset, dashes = gc.get_dashes()
             if dashes is not None and len(dashes):
-                op["dash"] = [float(self.points_to_pixels(offset or 0)), [float(self.points_to_pixels(d)) for d in dashes]]
+                op["dash"] = [
+                    float(self.points_to_pixels(offset or 0)),
+                    [float(self.points_to_pixels(d)) for d in dashes],
+                ]
         if rgb_face is not None:
             face = list(rgb_face)
             # As Agg: the face takes the context's alpha when it is forced or the face has none.
@@ -136,8 +133,9 @@ class _Recorder(RendererBase):
             op["fill"] = [float(c) for c in face[:3]] + [float(alpha)]
         box = gc.get_clip_rectangle()
         if box is not None:
-            x0, x1 = np.round(box.x0), np.round(box.x1)
-            y0, y1 = np.round(self._height - box.y1), np.round(self._height - box.y0)
+            # Rounded as Agg rounds its clip box, half up (np.round would take a half to even).
+            x0, x1 = np.floor(box.x0 + 0.5), np.floor(box.x1 + 0.5)
+            y0, y1 = np.floor(self._height - box.y1 + 0.5), np.floor(self._height - box.y0 + 0.5)
             op["clip"] = [float(x0 - self._col0), float(y0 - self._row0), float(x1 - x0), float(y1 - y0)]
         clip_path, clip_trans = gc.get_clip_path()
         if clip_path is not None:
@@ -169,6 +167,11 @@ class _Recorder(RendererBase):
         mark = marker_path.cleaned(transform=marker_trans, remove_nans=True, curves=True)
         mxy = np.array(mark.vertices[:-1], dtype=np.float64)
         mxy[:, 1] *= -1  # relative to the position, y down
+        # Agg snaps a rectilinear marker as it snaps a path, about its pixel's
+        # corner (it centres only the others): relative to the centre, half a pixel less.
+        mxy, snapped = _snapped(mxy, mark.codes[:-1], op.get("lw", 0.0), gc.get_snap())
+        if snapped:
+            mxy -= 0.5
         op["kind"] = "markers"
         op["path"] = self._put(mxy, mark.codes[:-1])
         op["at"] = self._put(at, np.full(len(at), MplPath.MOVETO))
@@ -226,12 +229,45 @@ class _Recorder(RendererBase):
         return {"width": int(width), "height": int(height), "ops": self.ops, "buffers": list(self.buffers)}
 
 
+def _snapped(xy, codes, stroke_width, snap):
+    """Canvas points ``xy`` (N, 2) as Agg's PathSnapper moves them, and whether it did.
+
+    Parameters
+    ----------
+    xy : (N, 2) array
+        The path's points in canvas pixels.
+    codes : (N,) uint8 array
+        Their matplotlib path codes.
+    stroke_width : float
+        The line width in pixels (0 for a fill).
+    snap : bool or None
+        The graphics context's snap setting: True always, None (auto) for a
+        rectilinear path (:func:`_rectilinear`), False never.
+
+    Returns
+    -------
+    xy : (N, 2) array
+        Moved to pixel centres for an odd line width, to pixel edges for an
+        even one, or unchanged.
+    snapped : bool
+        Whether they were moved.
+    """
+    if snap is False or (snap is None and not _rectilinear(xy, codes)):
+        return xy, False
+    offset = 0.5 if int(np.floor(stroke_width + 0.5)) % 2 else 0.0
+    return np.floor(xy + 0.5) + offset, True
+
+
 def _rectilinear(xy, codes):
-    """True for a path of straight horizontal and vertical segments only, of at most 1024 points."""
+    """True for a path of straight horizontal and vertical segments only, of at most 1024 points.
+
+    Only the LINETO segments count, as in Agg: a CLOSEPOLY's vertex is a
+    placeholder (``Path.cleaned`` gives (0, 0)), not a point of the path.
+    """
     if len(xy) > 1024 or len(xy) < 2 or np.isin(codes, (MplPath.CURVE3, MplPath.CURVE4)).any():
         return False
     step = np.diff(xy, axis=0)
-    drawn = codes[1:] != MplPath.MOVETO
+    drawn = codes[1:] == MplPath.LINETO
     return bool(np.all((np.abs(step[drawn, 0]) < 1e-4) | (np.abs(step[drawn, 1]) < 1e-4)))
 
 
