@@ -5,11 +5,18 @@ moving artists) and, on every update, a frame: the moving artists as
 :class:`~camcourse.widgets._page._Recorder` recorded them (paths, markers,
 index-mapped images). tests/page_replay.py draws a frame on matplotlib's own
 Agg renderer, from the frame's description rather than from ``_page.js``;
-the picture it gives is compared with Agg's drawing of the same artists.
-The recorder's parts are checked on small figures.
+the picture it gives is compared with the PNG view's picture of the same
+state (``ex.live_png()``), for every explorer through the moves of
+benchmarks/bench_widgets.py. The recorder's parts are checked on small
+figures against Agg drawing them, and the payload against bounds that
+sending pixels would break.
 """
 
 from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
 
 import ipywidgets
 import matplotlib
@@ -19,14 +26,242 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 from matplotlib.path import Path as MplPath
+from matplotlib.text import Text
 from matplotlib.transforms import Bbox, IdentityTransform, TransformedBbox
-from page_replay import frame_points, near_miss, pixels, replay
+from page_replay import frame_points, near_miss, page_picture, pixels, replay
 
 from camcourse import widgets
 from camcourse.widgets import _page
 from camcourse.widgets._base import _encode_png
 
-TEXT_LEVELS = 8  # mean colour levels a text's box may differ by: outlines against hinted glyphs
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _bench_moves():
+    """benchmarks/bench_widgets.py's MOVES (explorer name -> update() keywords, in slider steps)."""
+    spec = importlib.util.spec_from_file_location("bench_widgets", REPO / "benchmarks" / "bench_widgets.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    return bench.MOVES
+
+
+MOVES = _bench_moves()
+NAMES = list(MOVES)
+assert len(NAMES) == 7 and all(hasattr(widgets, name) for name in NAMES)
+
+# Differing pixels allowed between the replayed page and the PNG view, outside the boxes of moving
+# texts: a pixel counts when no pixel of the other picture within one pixel of it has its colour
+# (page_replay.near_miss, 16 levels). Measured over the moves (matplotlib 3.11): Aperture 44,
+# Distortion 12, Calibration 10, the others 0. What remains is Agg's, not the page's: it
+# simplifies a curve of 128 points or more (a ninth of a pixel off, which the canvas does not do)
+# and clips a marker to one more pixel row and column than a path. A missing artist, a wrong
+# colour, a wrong flip, z-order or clip changes more (test_the_bound_sees_mistakes): the
+# smallest moving artists, 3-D arrow tips, draw 30-60 pixels.
+BOUND_PX = {"ApertureExplorer": 64, "DistortionExplorer": 24, "CalibrationExplorer": 24}
+BOUND_PX_ELSE = 8
+# A moving text is drawn as glyph outlines in the page and from FreeType's hinted bitmaps by Agg:
+# a third of its box differs (Aperture's "acceptable": 372 of 1168 pixels), but not its mean
+# colour (at most 3.3 levels measured); a missing or recoloured text moves the mean by tens.
+TEXT_LEVELS = 8
+
+
+def _made(name, **params):
+    ex = getattr(widgets, name)(**params)
+    ex.widget  # noqa: B018
+    assert isinstance(ex._page, _page._view_class()) and ex._view is None, "the page view is used"
+    return ex
+
+
+def _text_mask(ex, shape):
+    """(H, W) bool: the boxes of the moving texts in the crop, a pixel wider on each side."""
+    mask = np.zeros(shape[:2], bool)
+    renderer = ex.fig.canvas.get_renderer()
+    H = ex.fig.bbox.height
+    rows, cols = ex.crop
+    for artist in ex._live._order:
+        if isinstance(artist, Text) and artist.get_visible() and artist.get_text():
+            box = artist.get_window_extent(renderer)
+            r0, r1 = int(np.floor(H - box.y1)) - rows.start - 1, int(np.ceil(H - box.y0)) - rows.start + 1
+            c0, c1 = int(np.floor(box.x0)) - cols.start - 1, int(np.ceil(box.x1)) - cols.start + 1
+            mask[max(r0, 0) : r1, max(c0, 0) : c1] = True
+    return mask
+
+
+def _misses(picture, truth, mask):
+    """(pixels near-missed outside ``mask``, largest channel difference of the mean colour inside it)."""
+    outside = int((near_miss(picture, truth) & ~mask).sum())
+    inside = float(np.abs(picture[mask].mean(axis=0) - truth[mask].mean(axis=0)).max()) if mask.any() else 0.0
+    return outside, inside
+
+
+def _within(name, picture, truth, mask):
+    """Whether the page's ``picture`` passes for the PNG view's ``truth`` (the bounds above)."""
+    outside, inside = _misses(picture, truth, mask)
+    return outside <= BOUND_PX.get(name, BOUND_PX_ELSE) and inside <= TEXT_LEVELS
+
+
+# --------------------------------------------------------------------------------------
+# The page's picture is the PNG view's, for every explorer and move
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_page_picture_is_the_live_png(name):
+    """After every move the replayed background and frame show the picture the PNG view sends.
+
+    Both are drawn from the same state: the frame as the page draws it, the
+    PNG by Agg (``ex.live_png()``). The background is sent again exactly when
+    it was drawn again (a full render: a static key changed, or the page had
+    to be sent a whole picture); it is then the one a fresh drawing of the
+    fixed part gives, as a twin explorer that redraws it on every move shows.
+    """
+    ex = _made(name)
+    twin = _made(name)
+    kept = pixels(bytes(ex._page.background))  # the last background proper (not a whole picture)
+    renders = ex._live.full_renders  # when the page got it
+    after_whole, resent, worst = False, 0, (0, 0.0)
+    for change in [{}] + MOVES[name]:
+        sent = []
+        ex._page.observe(lambda c: sent.append(c["new"]), names="background")
+        if change:
+            ex.update(**change)
+            twin._live.invalidate()
+            twin.update(**change)
+        ex._page.unobserve_all("background")
+        now = ex._live.full_renders  # before live_png(), which may draw the background again
+        picture, truth = page_picture(ex), pixels(ex.live_png())
+        frame = ex._page.frame
+        rows, cols = ex.crop
+        assert (frame["width"], frame["height"]) == (cols.stop - cols.start, rows.stop - rows.start), change
+        assert picture.shape == truth.shape == (frame["height"], frame["width"], 4)
+        outside, inside = _misses(picture, truth, _text_mask(ex, picture.shape))
+        assert outside <= BOUND_PX.get(name, BOUND_PX_ELSE) and inside <= TEXT_LEVELS, (change, outside, inside)
+        worst = max(worst, (outside, inside))
+        # The background: sent when it was drawn again since the page got one (the live_png()
+        # above may draw it, after a whole picture), or as a whole picture, and then only.
+        whole = not frame["ops"]
+        assert bool(sent) == (whole or now != renders), (change, len(sent))
+        assert len(sent) <= 1, change
+        if sent:
+            renders = now
+        if sent and not whole:
+            # Sent because it changed (or because the page held a whole picture).
+            new = pixels(sent[0])
+            assert after_whole or new.shape != kept.shape or (new != kept).any(), change
+            kept = new
+        if sent:
+            after_whole = whole
+            resent += 1
+        # The same as a fresh drawing of the fixed part, sent or kept.
+        assert twin.crop == ex.crop, change
+        if not whole:
+            np.testing.assert_array_equal(kept, pixels(bytes(twin._page.background)), err_msg=str(change))
+    print(f"{name}: worst {worst[0]} px outside texts, texts' mean colour within {worst[1]:.1f} levels; {resent} sent")
+
+
+def test_a_static_key_change_sends_the_background_once():
+    """A title set between moves (part of ``_static_key``) redraws the background: sent with the next frame, then not."""
+    ex = _made("DistortionExplorer")
+    sent = []
+    ex._page.observe(lambda c: sent.append(c["new"]), names="background")
+    ex.update(k1=0.2)
+    assert sent == []
+    ex.ax_grid.set_title("a new title")
+    ex.update(k1=0.25)
+    assert len(sent) == 1
+    shown = pixels(sent[0])
+    ex.update(k1=0.3)
+    assert len(sent) == 1
+    truth = pixels(ex.live_png())
+    assert _within("DistortionExplorer", page_picture(ex), truth, _text_mask(ex, truth.shape))
+    # The title is in the new background, and the picture without it would not be.
+    ex.ax_grid.set_title("")
+    assert (np.abs(pixels(ex.live_png()) - shown).max(axis=-1) > 16).sum() > 100
+
+
+def test_an_unsupported_state_sends_the_whole_picture_at_the_frame_size():
+    """A state the page cannot draw (a blank, transparent pixel in the distorted board) goes as one picture.
+
+    The frame is then empty but keeps the picture's size (the page sizes its
+    canvas by the frame: a zero size would leave a 1 x 1 canvas), and the
+    next drawable state sends the background again.
+    """
+    ex = _made("DistortionExplorer")
+    for change, ops in (({"k1": -0.5}, False), ({"k1": -0.4}, False), ({"k1": 0.1}, True)):
+        sent = []
+        ex._page.observe(lambda c: sent.append(c["new"]), names="background")
+        ex.update(**change)
+        ex._page.unobserve_all("background")
+        frame = ex._page.frame
+        rows, cols = ex.crop
+        assert (frame["width"], frame["height"]) == (cols.stop - cols.start, rows.stop - rows.start), change
+        assert bool(frame["ops"]) == ops and len(sent) == 1, change
+        truth = pixels(ex.live_png())
+        assert pixels(sent[0]).shape == truth.shape
+        assert _within("DistortionExplorer", page_picture(ex), truth, _text_mask(ex, truth.shape)), change
+    board = widgets.DistortionExplorer(k1=-0.5).artists["board"].get_array()
+    assert np.ma.getmask(board).any() or np.isnan(np.ma.getdata(board)).any(), "the state is one the page cannot draw"
+
+
+# --------------------------------------------------------------------------------------
+# The bound is one that mistakes break
+# --------------------------------------------------------------------------------------
+
+
+def _rotated_colours(frame):
+    """Every stroke and fill colour with its channels rotated (r, g, b) -> (b, r, g)."""
+    ops = []
+    for op in frame["ops"]:
+        op = dict(op)
+        for key in ("stroke", "fill"):
+            if key in op:
+                r, g, b, *a = op[key]
+                op[key] = [b, r, g, *a]
+        ops.append(op)
+    return {**frame, "ops": ops}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_bound_sees_mistakes(name):
+    """A frame with an op left out, the y flip missing, colours swapped, the order reversed or no clip fails the bound.
+
+    Each op that draws more than twice the bound's worth of pixels (all but
+    at most one per explorer, counted here) breaks it when it is left out.
+    The other mistakes are
+    asserted where the figure shows them: y flip wherever something is
+    drawn as paths, colours where the paint is not grey, z-order where
+    moving artists overlap (Aperture, Distortion, Calibration, Rotation), clip
+    where an artist reaches beyond its axes (Aperture, Calibration, Sensor).
+    """
+    ex = _made(name)
+    if name == "CalibrationExplorer":
+        ex.update(noise=1.0)
+    background, frame = bytes(ex._page.background), ex._page.frame
+    truth = pixels(ex.live_png())
+    mask = _text_mask(ex, truth.shape)
+    picture = replay(background, frame)
+    assert _within(name, picture, truth, mask)
+
+    small = 0
+    for i, op in enumerate(frame["ops"]):
+        left_out = replay(background, {**frame, "ops": frame["ops"][:i] + frame["ops"][i + 1 :]})
+        drawn = int(near_miss(left_out, picture).sum())
+        if drawn > 2 * BOUND_PX.get(name, BOUND_PX_ELSE):
+            assert not _within(name, left_out, truth, mask), (name, i, op["kind"], drawn)
+        else:
+            small += 1
+    assert small <= 1, small
+
+    paths = [op for op in frame["ops"] if op["kind"] != "image"]
+    if paths:
+        assert not _within(name, replay(background, frame, y_down=False), truth, mask), "y flip"
+    if any(np.ptp(op.get("stroke", op.get("fill"))[:3]) > 0.1 for op in paths):
+        assert not _within(name, replay(background, _rotated_colours(frame)), truth, mask), "colours"
+    if name in ("ApertureExplorer", "DistortionExplorer", "CalibrationExplorer", "RotationExplorer"):
+        assert not _within(name, replay(background, {**frame, "ops": frame["ops"][::-1]}), truth, mask), "z-order"
+    if name in ("ApertureExplorer", "CalibrationExplorer", "SensorExplorer"):
+        unclipped = [{k: v for k, v in op.items() if k != "clip"} for op in frame["ops"]]
+        assert not _within(name, replay(background, {**frame, "ops": unclipped}), truth, mask), "clip"
 
 
 # --------------------------------------------------------------------------------------
@@ -259,3 +494,33 @@ def test_hatched_patch_is_unsupported_and_the_explorer_keeps_the_png_view():
     ex.update(f_number=11.0)
     assert ex.updates_drawn == drawn + 1 and bytes(ex._view.value) != before
     assert pixels(bytes(ex._view.value)).tolist() == pixels(ex.live_png()).tolist()
+
+
+# --------------------------------------------------------------------------------------
+# The payload stays small
+# --------------------------------------------------------------------------------------
+
+# Largest frame over the moves, measured (bytes of buffers / of JSON): Bayer 152664 / 286 (three
+# images' data pixels and index maps), Distortion 80997 / 726, Aperture 71806 / 1876, Sensor
+# 66385 / 744, Calibration 6246 / 1976, Rotation 4284 / 4035, Camera 1359 / 1831. The crops'
+# RGBA pixels would be 420-1000 kB.
+FRAME_BUFFERS_MAX = 300_000
+FRAME_JSON_MAX = 50_000
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_frames_are_small(name):
+    """Each frame's binary parts stay under 300 kB and its JSON under 50 kB: paths and data pixels, not screen pixels."""
+    ex = _made(name)
+    sizes = []
+    for change in [{}] + MOVES[name]:
+        if change:
+            ex.update(**change)
+        frame = ex._page.frame
+        buffers = sum(len(b) for b in frame["buffers"])
+        text = len(json.dumps({k: v for k, v in frame.items() if k != "buffers"}))
+        sizes.append((buffers, text))
+        assert buffers < FRAME_BUFFERS_MAX and text < FRAME_JSON_MAX, (change, buffers, text)
+        screen = 4 * frame["width"] * frame["height"]
+        assert buffers < screen or not frame["ops"], "no more than the crop's RGBA pixels"
+    print(f"{name}: largest frame {max(b for b, _ in sizes)} bytes of buffers, {max(t for _, t in sizes)} of JSON")

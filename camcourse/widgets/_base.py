@@ -800,9 +800,12 @@ class Explorer:
             try:
                 background, frame = self._page_state(level)
             except _Unsupported:
-                # Something the page cannot draw came up: send the whole picture as the background.
+                # Something the page cannot draw came up: send the whole picture as the background,
+                # with an empty frame of its size (the page sizes its canvas by the frame).
                 self._live_render()
-                background, frame = self._live_pixels_png(level), {"width": 0, "height": 0, "ops": [], "buffers": []}
+                rows, cols = self.crop
+                background = self._live_pixels_png(level)
+                frame = {"width": cols.stop - cols.start, "height": rows.stop - rows.start, "ops": [], "buffers": []}
                 self._live.invalidate()
             # One message: the page draws the frame and writes the readouts in one task.
             with self._page.hold_sync():
