@@ -4,6 +4,12 @@ Each explorer is driven through update() and through its ipywidgets controls,
 and the data drawn is compared with closed forms of the notes or with
 independent implementations (scipy's Rotation, OpenCV's projectPoints,
 colour_demosaicing), never with numbers produced by the code under test.
+
+The live picture has two views: the page view (``ex._page``, a LivePage
+whose background and frame tests/page_replay.py draws on Agg) and the PNG
+view it falls back to (``ex._view``, an ipywidgets.Image; the ``view``
+fixture forces it by making ``_page_state`` raise ``_Unsupported``). The
+tests of what the live picture shows run on both.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import ipywidgets
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
+from page_replay import page_picture
 from scipy.spatial.transform import Rotation
 
 from camcourse import widgets
@@ -30,7 +37,9 @@ from camcourse.widgets import (
     DistortionExplorer,
     RotationExplorer,
     SensorExplorer,
+    _page,
 )
+from camcourse.widgets._base import Explorer
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -86,13 +95,51 @@ def _png_of(explorer):
     return bytes(view.value)
 
 
+def _no_page(self, level=None):
+    raise _page._Unsupported("forced by the test: the PNG view")
+
+
+@pytest.fixture(params=["page", "png"])
+def view(request, monkeypatch):
+    """Which live view the explorers made in the test use: the page view, or the PNG view it falls back to."""
+    if request.param == "png":
+        monkeypatch.setattr(Explorer, "_page_state", _no_page)
+    return request.param
+
+
+def _live_view(explorer, view):
+    """The widget that shows the live picture, checked to be the kind ``view`` says."""
+    if view == "page":
+        assert explorer._view is None and isinstance(explorer._page, _page._view_class())
+        return explorer._page
+    assert explorer._page is None and isinstance(explorer._view, ipywidgets.Image)
+    return explorer._view
+
+
+def _readouts_shown(explorer):
+    """The readouts' HTML the live view shows: the page view's own, or the HTML widget beside the picture."""
+    if explorer._page is not None:
+        assert explorer._readout_view is None, "the page view shows the readouts itself"
+        return explorer._page.readout
+    return explorer._readout_view.value
+
+
+def _shown(explorer):
+    """(H, W, 4) int pixels of the live picture the explorer's view shows now."""
+    if explorer._page is not None:
+        page = explorer._page
+        assert bytes(page.background).startswith(b"\x89PNG")
+        return page_picture(explorer)
+    return _pixels(_png_of(explorer))
+
+
 # --------------------------------------------------------------------------------------
 # Every explorer
 # --------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("cls", ALL, ids=lambda c: c.__name__)
-def test_in_place_updates_and_widget(cls):
+def test_in_place_updates_and_widget(cls, view):
     """Construct, build the widget, move every control two ways, check artists stay the same objects."""
     ex = cls()
     assert isinstance(ex.fig, Figure) and not widgets.ipympl_active()
@@ -104,11 +151,16 @@ def test_in_place_updates_and_widget(cls):
     tree = _artist_tree(ex.fig)
     w = ex.widget
     assert isinstance(w, ipywidgets.VBox) and ex.widget is w
+    live = _live_view(ex, view)
     last = w.children[-1]
-    assert last is ex._view or (isinstance(last, ipywidgets.HBox) and last.children[0] is ex._view)
-    assert repr(w) == f"<widget of {ex!r}>" and len(repr(w)) < 300, "the text repr must not carry the PNG"
-    png0 = _png_of(ex)
-    assert png0.startswith(b"\x89PNG")
+    assert last is live or (isinstance(last, ipywidgets.HBox) and last.children[0] is live)
+    assert repr(w) == f"<widget of {ex!r}>" and len(repr(w)) < 300, "the text repr must not carry the picture"
+    picture0 = _shown(ex)
+    if view == "page":
+        # The whole first picture, kept for readers without the page's JavaScript.
+        still = _pixels(bytes(ex._page.still))
+        assert still.shape == picture0.shape and _off(still, picture0) < 0.002
+        assert ex._page.readout == ex.readout_html() and ex._page.readout_beside == ex._readouts_beside
     # A twin driven only through its controls must end in the same state.
     twin = cls()
     twin.widget  # noqa: B018
@@ -121,7 +173,8 @@ def test_in_place_updates_and_widget(cls):
     ex.draw()
     assert {k: id(v) for k, v in ex.artists.items()} == {k: id(v) for k, v in artists.items()}
     assert _artist_tree(ex.fig) == tree, "an update added or replaced artists"
-    assert _png_of(ex) != png0, "the figure shown in the Output did not change"
+    assert _live_view(ex, view) is live, "the view is made once"
+    assert not np.array_equal(_shown(ex), picture0), "the figure shown in the Output did not change"
 
 
 @pytest.mark.parametrize("cls", ALL, ids=lambda c: c.__name__)
@@ -131,6 +184,23 @@ def test_update_syncs_controls_without_loop(cls):
     change, control, value = MOVES[cls][0]
     ex.update(**change)
     assert ex._controls[control].value == value
+
+
+@pytest.mark.parametrize("live_view", ["page", "picture"])
+def test_live_view_setting(live_view):
+    """``live_view`` picks the view: "page" (the page view), "picture" (the PNG view, on Agg); anything else fails."""
+    ex = DistortionExplorer()
+    ex.live_view = live_view  # read when the explorer is made (its figure) and when its widget is
+    ex.widget  # noqa: B018
+    _live_view(ex, "page" if live_view == "page" else "png")
+    drawn = ex.updates_drawn
+    ex._controls["k1"].value = -0.2
+    assert ex.updates_drawn == drawn + 1
+    assert _off(_shown(ex), _full_drawing(DistortionExplorer, ex.params, readouts=False)[ex.crop]) < 0.002
+    bad = DistortionExplorer()
+    bad.live_view = "canvas"
+    with pytest.raises(ValueError, match="live_view must be 'page' or 'picture', got 'canvas'"):
+        bad.widget  # noqa: B018
 
 
 def test_slider_drives_update():
@@ -170,22 +240,26 @@ def _off(a, b):
 
 
 @pytest.mark.parametrize("cls", ALL, ids=lambda c: c.__name__)
-def test_live_picture_is_the_full_drawing_of_the_current_settings(cls):
+def test_live_picture_is_the_full_drawing_of_the_current_settings(cls, view):
     """After every control move the picture sent equals a fresh explorer's full drawing at the new settings.
 
     The live picture is redrawn from a kept background; a fixed artist missed,
     drawn twice or out of order would show here. It leaves out the readouts
     (shown as HTML, which must hold their texts) and is cropped to what the
     figure draws besides them: outside the crop the drawing is blank.
+    On the page view the picture is its background and frame replayed
+    (tests/page_replay.py): the moving artists recorded as paths, markers
+    and images, drawn over the fixed part.
     """
     ex = cls()
     ex.widget  # noqa: B018
+    _live_view(ex, view)
     previous = _full_drawing(cls, ex.params, readouts=False)
     for _, control, value in MOVES[cls]:
         drawn = ex.updates_drawn
         ex._controls[control].value = value
         assert ex.updates_drawn == drawn + 1
-        live = _pixels(_png_of(ex))
+        live = _shown(ex)
         now = _full_drawing(cls, ex.params, readouts=False)
         w, h = (ex.fig.get_size_inches() * ex.fig.dpi).round().astype(int)
         assert now.shape == (h, w, 4)
@@ -194,7 +268,7 @@ def test_live_picture_is_the_full_drawing_of_the_current_settings(cls):
         assert (now[outside] == 255).all(), f"{control}: the crop cuts off part of the drawing"
         assert live.shape == now[ex.crop].shape
         assert _off(live, now[ex.crop]) < 0.002, (control, _off(live, now[ex.crop]))
-        shown = ex._readout_view.value
+        shown = _readouts_shown(ex)
         for text in ex.fig.texts:
             if any(text is a for a in ex.artists.values()):
                 assert html.escape(text.get_text()) in shown, (control, text.get_text())
@@ -203,10 +277,11 @@ def test_live_picture_is_the_full_drawing_of_the_current_settings(cls):
         previous = now
 
 
-def test_moves_during_an_update_are_coalesced_to_the_latest():
+def test_moves_during_an_update_are_coalesced_to_the_latest(view):
     """While an update runs, further control moves are merged: the next update draws only the latest values."""
     ex = CameraExplorer()
     ex.widget  # noqa: B018
+    _live_view(ex, view)
     seen = []
     compute = ex._compute
 
@@ -227,7 +302,7 @@ def test_moves_during_an_update_are_coalesced_to_the_latest():
     assert ex._controls["r1"].value == pytest.approx(0.3) and ex._controls["t3"].value == pytest.approx(-11.0)
     np.testing.assert_allclose(ex.params["rotvec"][0], 0.3)
     np.testing.assert_allclose(ex.params["t"], (10.0, -3.0, -11.0))
-    assert _off(_pixels(_png_of(ex)), _full_drawing(CameraExplorer, ex.params, readouts=False)[ex.crop]) < 0.002
+    assert _off(_shown(ex), _full_drawing(CameraExplorer, ex.params, readouts=False)[ex.crop]) < 0.002
 
 
 def test_a_failed_update_leaves_the_coalescing_ready():
@@ -268,17 +343,46 @@ def _mapped(live, image):
 
 
 @pytest.mark.parametrize("cls", IMAGES, ids=lambda c: c.__name__)
-def test_live_images_are_copied_pixel_for_pixel(cls):
-    """The live frame copies its images by index maps: the same pixels as matplotlib drawing them, after every move."""
+def test_live_images_are_copied_pixel_for_pixel(cls, view):
+    """The live frame copies its images by index maps: the same pixels as matplotlib drawing them, after every move.
+
+    The reference is the PNG view with matplotlib drawing every image. The
+    PNG view copies them into the Agg buffer; the page view sends each as its
+    data pixels and index map (an "image" op), which the page gathers into
+    the box at the op's ``at``: within those boxes its picture is the
+    reference's, pixel for pixel.
+    """
     from matplotlib.image import AxesImage
 
-    ex, ref = cls(), cls()
-    ex.widget, ref.widget  # noqa: B018
+    ex = cls()
+    ex.widget  # noqa: B018
+    _live_view(ex, view)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(Explorer, "_page_state", _no_page)
+        ref = cls()
+        ref.widget  # noqa: B018
     ref._live._blit_image = lambda artist, renderer: False  # matplotlib draws every image
+    compared = 0
     for change, _, _ in MOVES[cls] + MOVES[cls][::-1]:
         ex.update(**change)
         ref.update(**change)
-        np.testing.assert_array_equal(np.asarray(ex.fig.canvas.buffer_rgba()), np.asarray(ref.fig.canvas.buffer_rgba()))
+        if view == "png":
+            np.testing.assert_array_equal(
+                np.asarray(ex.fig.canvas.buffer_rgba()), np.asarray(ref.fig.canvas.buffer_rgba())
+            )
+            continue
+        frame = ex._page.frame
+        boxes = [op for op in frame["ops"] if op["kind"] == "image"]
+        if not boxes:  # an image the page cannot copy (one with blank, transparent pixels): the whole picture
+            assert frame["ops"] == [], change
+        assert ex.crop == ref.crop
+        shown, truth = _shown(ex), _pixels(_png_of(ref))
+        for op in boxes:
+            x, y = op["at"]
+            h, w = (len(frame["buffers"][op[k]]) // 4 for k in ("rows", "cols"))
+            np.testing.assert_array_equal(shown[y : y + h, x : x + w], truth[y : y + h, x : x + w], err_msg=str(change))
+            compared += h * w
+    assert view == "png" or compared > 0
     images = [a for a in ex.artists.values() if isinstance(a, AxesImage)]
     assert images and all(_mapped(ex._live, a) for a in images), "each image copied by its map"
 
@@ -321,10 +425,11 @@ def test_live_frame_image_maps_against_matplotlib(origin):
     np.testing.assert_array_equal(frame, np.asarray(fig.canvas.buffer_rgba()))
 
 
-def test_static_figure_is_complete_after_live_updates():
+def test_static_figure_is_complete_after_live_updates(view):
     """``explorer.fig`` shown on its own (the notebooks' static copy) is a full drawing with every artist."""
     ex = SensorExplorer()
     ex.widget  # noqa: B018
+    _live_view(ex, view)
     ex._controls["iso"].value = 3200
     saved = _pixels(widgets._png(ex.fig))
     assert _off(saved, _full_drawing(SensorExplorer, ex.params)) == 0.0
@@ -363,16 +468,59 @@ def test_bad_input(cls, bad, match):
         assert np.array_equal(np.asarray(ex.params[k]), np.asarray(before[k])), "failed update changed state"
 
 
+def test_ipympl_backend_draws_in_the_page_too():
+    """Under %matplotlib widget the page view is used as well, on a plain Agg figure: a slider move sends one frame.
+
+    No pyplot figure and no ipympl canvas are made; a figure the page cannot
+    draw falls back to the PNG view, as on Agg.
+    """
+    code = (
+        "import sys, html, ipywidgets, numpy as np, matplotlib.pyplot as plt\n"
+        "sys.path.insert(0, 'tests')\n"
+        "from page_replay import page_picture\n"
+        "from camcourse import widgets as w\n"
+        "from camcourse.widgets import _base, _page\n"
+        "assert w.ipympl_active()\n"
+        "ex = w.DistortionExplorer()\n"
+        "assert not isinstance(ex.fig.canvas, ipywidgets.DOMWidget) and plt.get_fignums() == []\n"
+        "box = ex.widget\n"
+        "assert box.children[-1] is ex._page and ex._view is None\n"
+        "frames = []\n"
+        "ex._page.observe(lambda change: frames.append(change['new']), names='frame')\n"
+        "ex._controls['k1'].value = -0.3\n"
+        "assert ex.values['kind'] == 'barrel' and len(frames) == 1, len(frames)\n"
+        "assert ex._readout_view is None and html.escape(ex.artists['label'].get_text()) in ex._page.readout\n"
+        "ref = w.DistortionExplorer(k1=-0.3)\n"
+        "ref.artists['label'].set_visible(False)  # shown as HTML by the page\n"
+        "ref.fig.canvas.draw()\n"
+        "full = np.asarray(ref.fig.canvas.buffer_rgba())[ex.crop]\n"
+        "off = (np.abs(page_picture(ex) - full).max(axis=-1) > 16).mean()\n"
+        "assert off < 0.002, off\n"
+        "def no_page(self, level=None):\n"
+        "    raise _page._Unsupported('forced by the test: the PNG view')\n"
+        "_base.Explorer._page_state = no_page\n"
+        "png = w.DistortionExplorer()\n"
+        "png.widget\n"
+        "assert png._page is None and isinstance(png._view, ipywidgets.Image) and bytes(png._view.value).startswith(b'\\x89PNG')\n"
+        "ex.close()\n"
+        "print('ok')\n"
+    )
+    env = dict(os.environ, MPLBACKEND="module://ipympl.backend_nbagg")
+    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+
+
 def test_ipympl_backend_uses_the_canvas_widget():
-    """Under %matplotlib widget the layout holds fig.canvas; a slider move pushes the new pixels at once."""
+    """Under %matplotlib widget with ``live_view = "picture"`` the layout holds fig.canvas; a slider move pushes the new pixels at once."""
     code = (
         "import ipywidgets, numpy as np, matplotlib.pyplot as plt\n"
         "from camcourse import widgets as w\n"
         "assert w.ipympl_active()\n"
+        "w.DistortionExplorer.live_view = 'picture'\n"
         "ex = w.DistortionExplorer()\n"
         "assert isinstance(ex.fig.canvas, ipywidgets.DOMWidget)\n"
         "box = ex.widget\n"
-        "assert box.children[-1] is ex.fig.canvas and ex._view is None\n"
+        "assert box.children[-1] is ex.fig.canvas and ex._view is None and ex._page is None\n"
         "sent, idle = [], []\n"
         "ex.fig.canvas.blit = lambda bbox=None: sent.append(np.asarray(ex.fig.canvas.buffer_rgba()).copy())\n"
         "ex.fig.canvas.draw_idle = lambda: idle.append(1)\n"
