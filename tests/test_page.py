@@ -174,9 +174,14 @@ def test_a_static_key_change_sends_the_background_once():
     assert len(sent) == 1
     truth = pixels(ex.live_png())
     assert _within("DistortionExplorer", page_picture(ex), truth, _text_mask(ex, truth.shape))
-    # The title is in the new background, and the picture without it would not be.
+    # The title is in that background: taking it away sends one without it.
     ex.ax_grid.set_title("")
-    assert (np.abs(pixels(ex.live_png()) - shown).max(axis=-1) > 16).sum() > 100
+    ex.update(k1=0.35)
+    assert len(sent) == 2 and pixels(sent[1]).shape == shown.shape
+    title = np.abs(pixels(sent[1]) - shown).max(axis=-1) > 16
+    rows = np.flatnonzero(title.any(axis=1))
+    top = ex.fig.bbox.height - ex.ax_grid.bbox.y1 - ex.crop[0].start  # the axes' top edge, in crop rows
+    assert title.sum() > 100 and rows.max() < top and top - rows.min() < 30, "the title's band, above the axes"
 
 
 def test_an_unsupported_state_sends_the_whole_picture_at_the_frame_size():
@@ -226,12 +231,12 @@ def test_the_bound_sees_mistakes(name):
     """A frame with an op left out, the y flip missing, colours swapped, the order reversed or no clip fails the bound.
 
     Each op that draws more than twice the bound's worth of pixels (all but
-    at most one per explorer, counted here) breaks it when it is left out.
-    The other mistakes are
-    asserted where the figure shows them: y flip wherever something is
-    drawn as paths, colours where the paint is not grey, z-order where
-    moving artists overlap (Aperture, Distortion, Calibration, Rotation), clip
-    where an artist reaches beyond its axes (Aperture, Calibration, Sensor).
+    at most one per explorer, counted here: RotationExplorer's raw rotation
+    vector, hidden under its canonical one below an angle of pi) breaks it when it is left out. The other mistakes are asserted
+    where the figure shows them: the y flip wherever something is drawn as
+    paths, colours where the paint is not grey, z-order where moving artists
+    overlap (Aperture, Distortion, Calibration, Rotation), clip where an
+    artist reaches beyond its axes (Aperture, Calibration, Sensor).
     """
     ex = _made(name)
     if name == "CalibrationExplorer":
