@@ -689,7 +689,9 @@ class Explorer:
     def widget(self):
         """The ipywidgets layout: controls (wired to :meth:`update`) above the figure.
 
-        Under ipympl the figure is ``fig.canvas`` itself; otherwise an
+        The picture is the page-drawn view (:mod:`._page`; with the readouts),
+        unless :attr:`live_view` is "picture" or the figure draws something
+        that view cannot: then, under ipympl, ``fig.canvas`` itself, else an
         ``ipywidgets.Image`` holding a PNG of the figure, replaced after
         every update. Built on first access and cached.
         """
@@ -795,7 +797,7 @@ class Explorer:
 
     @_serialised
     def _refresh(self, level=_PNG_LEVEL):
-        """Bring the live picture up to date (nothing to do before the widget exists on Agg)."""
+        """Bring the live picture up to date: the page view's state, or the picture sent (nothing before the widget exists on Agg)."""
         if self._page is not None:
             try:
                 background, frame = self._page_state(level)
