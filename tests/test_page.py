@@ -51,13 +51,12 @@ assert len(NAMES) == 7 and all(hasattr(widgets, name) for name in NAMES)
 
 # Differing pixels allowed between the replayed page and the PNG view, outside the boxes of moving
 # texts: a pixel counts when no pixel of the other picture within one pixel of it has its colour
-# (page_replay.near_miss, 16 levels). Measured over the moves (matplotlib 3.11): Aperture 44,
-# Distortion 12, Calibration 10, the others 0. What remains is Agg's, not the page's: it
-# simplifies a curve of 128 points or more (a ninth of a pixel off, which the canvas does not do)
-# and clips a marker to one more pixel row and column than a path. A missing artist, a wrong
+# (page_replay.near_miss, 16 levels). Measured over the moves (matplotlib 3.11): Aperture 18,
+# Calibration 10, the others 0. What remains is Agg's: it clips a marker to one more pixel row
+# and column than a path (markers at an axes' bottom or right edge). A missing artist, a wrong
 # colour, a wrong flip, z-order or clip changes more (test_the_bound_sees_mistakes): the
 # smallest moving artists, 3-D arrow tips, draw 30-60 pixels.
-BOUND_PX = {"ApertureExplorer": 64, "DistortionExplorer": 24, "CalibrationExplorer": 24}
+BOUND_PX = {"ApertureExplorer": 32, "CalibrationExplorer": 24}
 BOUND_PX_ELSE = 8
 # A moving text is drawn as glyph outlines in the page and from FreeType's hinted bitmaps by Agg:
 # a third of its box differs (Aperture's "acceptable": 372 of 1168 pixels), but not its mean
@@ -484,6 +483,34 @@ def test_recorder_snaps_rectilinear_paths_as_agg(lw_px, offset):
         assert (page[row, 12:150, 0] == 0).all() and (page[[row - 1, row + 1], 12:150, 0] == 255).all()
 
 
+def test_recorder_simplifies_long_lines_as_agg():
+    """A line of 128 points or more goes simplified as Agg draws it (its nearly collinear points dropped).
+
+    Agg decides whether to snap a path from its own vertices (at most 1024),
+    not from the simplified ones: a long rectilinear polyline is drawn
+    unsnapped, however few points simplifying leaves of it.
+    """
+    fig, ax = _figure()
+    t = np.linspace(0, 1, 400)
+    (curve,) = ax.plot(10 + 140 * t, 60 + 40 * np.sin(2 * np.pi * t), lw=1.0, color="k")
+    (op,) = _recorded(fig, curve)["ops"]
+    simplified = curve.get_path().cleaned(transform=curve.get_transform(), simplify=True)
+    assert op["path"][1] == len(simplified.vertices) - 1 < 100, "the STOP left out"
+    agg, page, _ = _agg_and_page(fig, curve)
+    assert (np.abs(agg - page).max(axis=-1) > 16).sum() == 0
+    # 1200 points on two straight lines: simplified to a few, and not snapped.
+    fig, ax = _figure()
+    x = np.r_[np.linspace(10.3, 150.3, 600), np.full(600, 150.3)]
+    y = np.r_[np.full(600, 40.3), np.linspace(40.3, 110.3, 600)]
+    (corner,) = ax.plot(x, y, lw=1.0, color="k")
+    frame = _recorded(fig, corner)
+    xy, _ = _points(frame, frame["ops"][0])
+    assert len(xy) < 10
+    np.testing.assert_allclose(xy[0], [10.3, 120 - 40.3], atol=1e-4)
+    agg, page, _ = _agg_and_page(fig, corner)
+    assert (np.abs(agg - page).max(axis=-1) > 16).sum() == 0
+
+
 def test_hatched_patch_is_unsupported_and_the_explorer_keeps_the_png_view():
     """A hatch cannot be replayed: the recorder raises _Unsupported and the explorer shows the PNG view, which still updates."""
     fig, ax = _figure()
@@ -506,8 +533,8 @@ def test_hatched_patch_is_unsupported_and_the_explorer_keeps_the_png_view():
 # --------------------------------------------------------------------------------------
 
 # Largest frame over the moves, measured (bytes of buffers / of JSON): Bayer 152664 / 286 (three
-# images' data pixels and index maps), Distortion 80997 / 726, Aperture 71806 / 1876, Sensor
-# 66385 / 744, Calibration 6246 / 1976, Rotation 4284 / 4035, Camera 1359 / 1831. The crops'
+# images' data pixels and index maps), Aperture 69007 / 1872, Sensor 66385 / 744, Distortion
+# 60927 / 720, Calibration 6246 / 1976, Rotation 4284 / 4035, Camera 1359 / 1831. The crops'
 # RGBA pixels would be 420-1000 kB.
 FRAME_BUFFERS_MAX = 300_000
 FRAME_JSON_MAX = 50_000

@@ -103,11 +103,12 @@ class _Recorder(RendererBase):
         self._n += len(xy)
         return [start, len(xy)]
 
-    def _path(self, path, transform, stroke_width, snap):
-        """A path in canvas pixels, NaN gaps as new subpaths, snapped as Agg snaps it."""
-        clean = path.cleaned(transform=transform, remove_nans=True, curves=True)
+    def _path(self, path, transform, stroke_width, snap, simplify=False):
+        """A path in canvas pixels, NaN gaps as new subpaths, simplified (if asked) and snapped as Agg does."""
+        clean = path.cleaned(transform=transform, remove_nans=True, simplify=simplify, curves=True)
         xy, codes = clean.vertices[:-1], clean.codes[:-1]  # without the final STOP
-        return _snapped(self._canvas(xy), codes, stroke_width, snap)[0], codes
+        # Agg counts the path's own vertices against the snapping limit, not the simplified ones.
+        return _snapped(self._canvas(xy), codes, stroke_width, snap, len(path.vertices))[0], codes
 
     def _paint(self, gc, rgb_face):
         if gc.get_hatch() is not None:
@@ -147,7 +148,10 @@ class _Recorder(RendererBase):
         op = self._paint(gc, rgbFace)
         if "stroke" not in op and "fill" not in op:
             return
-        xy, codes = self._path(path, transform, op.get("lw", 0.0), gc.get_snap())
+        # Agg simplifies an unfilled path that asks for it (path.simplify_threshold, a ninth of
+        # a pixel by default: a long curve's nearly collinear points): so does the page, and they are not sent.
+        simplify = path.should_simplify and rgbFace is None
+        xy, codes = self._path(path, transform, op.get("lw", 0.0), gc.get_snap(), simplify)
         if not len(xy):
             return
         op["kind"], op["path"] = "path", self._put(xy, codes)
@@ -169,7 +173,7 @@ class _Recorder(RendererBase):
         mxy[:, 1] *= -1  # relative to the position, y down
         # Agg snaps a rectilinear marker as it snaps a path, about its pixel's
         # corner (it centres only the others): relative to the centre, half a pixel less.
-        mxy, snapped = _snapped(mxy, mark.codes[:-1], op.get("lw", 0.0), gc.get_snap())
+        mxy, snapped = _snapped(mxy, mark.codes[:-1], op.get("lw", 0.0), gc.get_snap(), len(marker_path.vertices))
         if snapped:
             mxy -= 0.5
         op["kind"] = "markers"
@@ -229,7 +233,7 @@ class _Recorder(RendererBase):
         return {"width": int(width), "height": int(height), "ops": self.ops, "buffers": list(self.buffers)}
 
 
-def _snapped(xy, codes, stroke_width, snap):
+def _snapped(xy, codes, stroke_width, snap, count=None):
     """Canvas points ``xy`` (N, 2) as Agg's PathSnapper moves them, and whether it did.
 
     Parameters
@@ -243,6 +247,9 @@ def _snapped(xy, codes, stroke_width, snap):
     snap : bool or None
         The graphics context's snap setting: True always, None (auto) for a
         rectilinear path (:func:`_rectilinear`), False never.
+    count : int, optional
+        The vertices of the path as drawn (before simplifying), against
+        :func:`_rectilinear`'s limit; ``len(xy)`` by default.
 
     Returns
     -------
@@ -252,19 +259,20 @@ def _snapped(xy, codes, stroke_width, snap):
     snapped : bool
         Whether they were moved.
     """
-    if snap is False or (snap is None and not _rectilinear(xy, codes)):
+    if snap is False or (snap is None and not _rectilinear(xy, codes, count)):
         return xy, False
     offset = 0.5 if int(np.floor(stroke_width + 0.5)) % 2 else 0.0
     return np.floor(xy + 0.5) + offset, True
 
 
-def _rectilinear(xy, codes):
-    """True for a path of straight horizontal and vertical segments only, of at most 1024 points.
+def _rectilinear(xy, codes, count=None):
+    """True for a path of straight horizontal and vertical segments only, of at most 1024 points (``count``).
 
     Only the LINETO segments count, as in Agg: a CLOSEPOLY's vertex is a
     placeholder (``Path.cleaned`` gives (0, 0)), not a point of the path.
     """
-    if len(xy) > 1024 or len(xy) < 2 or np.isin(codes, (MplPath.CURVE3, MplPath.CURVE4)).any():
+    count = len(xy) if count is None else count
+    if count > 1024 or len(xy) < 2 or np.isin(codes, (MplPath.CURVE3, MplPath.CURVE4)).any():
         return False
     step = np.diff(xy, axis=0)
     drawn = codes[1:] == MplPath.LINETO
