@@ -111,6 +111,7 @@ class _Recorder(RendererBase):
         return _snapped(self._canvas(xy), codes, stroke_width, snap, len(path.vertices))[0], codes
 
     def _paint(self, gc, rgb_face):
+        """An operation's paint from a graphics context: stroke, width, cap, join, dashes, fill, clip box and path."""
         if gc.get_hatch() is not None:
             raise _Unsupported("hatch")
         if gc.get_sketch_params() is not None:
@@ -272,11 +273,16 @@ def _rectilinear(xy, codes, count=None):
     placeholder (``Path.cleaned`` gives (0, 0)), not a point of the path.
     """
     count = len(xy) if count is None else count
-    if count > 1024 or len(xy) < 2 or np.isin(codes, (MplPath.CURVE3, MplPath.CURVE4)).any():
+    if count > 1024 or len(xy) < 2:
         return False
-    step = np.diff(xy, axis=0)
-    drawn = codes[1:] == MplPath.LINETO
-    return bool(np.all((np.abs(step[drawn, 0]) < 1e-4) | (np.abs(step[drawn, 1]) < 1e-4)))
+    # Plain comparisons rather than np.isin or fancy indexing: this runs for every
+    # path of every update, most of them a few points long.
+    curved = (codes == MplPath.CURVE3) | (codes == MplPath.CURVE4)
+    if curved.any():
+        return False
+    step = np.abs(xy[1:] - xy[:-1])
+    straight = (step[:, 0] < 1e-4) | (step[:, 1] < 1e-4) | (codes[1:] != MplPath.LINETO)
+    return bool(straight.all())
 
 
 def _view_class():
