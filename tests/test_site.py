@@ -66,7 +66,9 @@ def _state_has_pictures(stem: str) -> bool:
     """Whether the widget state stored in a lecture holds any image (an upload form holds none)."""
     nb = json.loads((ROOT / "notebooks" / f"{stem}.ipynb").read_text(encoding="utf-8"))
     state = json.dumps(nb["metadata"].get("widgets", {}))
-    return any(key in state for key in ('"image/png"', '"image/jpeg"', '"ImageModel"', '"_data_url": "data:', '"still"'))
+    return any(
+        key in state for key in ('"image/png"', '"image/jpeg"', '"ImageModel"', '"_data_url": "data:', '"still"')
+    )
 
 
 def test_every_part_of_the_course_has_a_page(site):
