@@ -468,6 +468,13 @@ def test_bad_input(cls, bad, match):
         assert np.array_equal(np.asarray(ex.params[k]), np.asarray(before[k])), "failed update changed state"
 
 
+def _run_under_ipympl(code):
+    """Run ``code`` in a fresh Python with ipympl's backend; it must print exactly 'ok'."""
+    env = dict(os.environ, MPLBACKEND="module://ipympl.backend_nbagg")
+    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+
+
 def test_ipympl_backend_draws_in_the_page_too():
     """Under %matplotlib widget the page view is used as well, on a plain Agg figure: a slider move sends one frame.
 
@@ -505,9 +512,7 @@ def test_ipympl_backend_draws_in_the_page_too():
         "ex.close()\n"
         "print('ok')\n"
     )
-    env = dict(os.environ, MPLBACKEND="module://ipympl.backend_nbagg")
-    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+    _run_under_ipympl(code)
 
 
 def test_ipympl_backend_uses_the_canvas_widget():
@@ -555,9 +560,7 @@ def test_ipympl_backend_uses_the_canvas_widget():
         "assert not plt.fignum_exists(ex.fig.number)\n"
         "print('ok')\n"
     )
-    env = dict(os.environ, MPLBACKEND="module://ipympl.backend_nbagg")
-    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+    _run_under_ipympl(code)
 
 
 # --------------------------------------------------------------------------------------
