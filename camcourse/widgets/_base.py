@@ -288,7 +288,7 @@ class _LiveFrame:
                 if not artist.get_visible():
                     continue
                 rgba = _opaque_rgba(artist)
-                place = rgba is not None and (id(artist), rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
+                place = rgba is not None and self._placement(artist, rgba)
                 if place and place not in self._maps:
                     self._maps[place] = self._index_map(artist, renderer, rgba)
                 if not place or self._maps[place] is None:
@@ -315,7 +315,7 @@ class _LiveFrame:
         rgba = _opaque_rgba(artist)
         if rgba is None:
             return False
-        place = (id(artist), rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
+        place = self._placement(artist, rgba)
         if place not in self._maps:
             # Finding a map costs two drawings: worth it for a placement that
             # comes back (the Bayer zoom changes the image's shape), not for one seen once.
@@ -330,6 +330,11 @@ class _LiveFrame:
         screen = np.asarray(self.fig.canvas.buffer_rgba()).view(np.uint32)[..., 0]
         screen[r0:r1, c0:c1] = np.ascontiguousarray(rgba).view(np.uint32)[..., 0].take(rows, 0).take(cols, 1)
         return True
+
+    @staticmethod
+    def _placement(artist, rgba):
+        """The key of an image's index map: which image, its shape, extent and origin (what places its pixels)."""
+        return (id(artist), rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
 
     def _index_map(self, artist, renderer, rgba):
         """Where matplotlib puts each data pixel of ``artist``: (screen box, source rows, source columns), or None.
