@@ -139,18 +139,18 @@ print(json.dumps(out))
 """
 
 
-def notebook(backend: str) -> dict:
+def notebook(backend: str, floors: bool = True) -> dict:
     """Cell 0 sets the backend, cells 1.. hold the explorers, then the floor cases (:data:`FLOORS`)."""
-    cells = [f"%matplotlib {backend}\nfrom camcourse import widgets\n{FLOOR_SETUP}"]
+    cells = [f"%matplotlib {backend}\nfrom camcourse import widgets\n" + (FLOOR_SETUP if floors else "")]
     cells += [f"ex{i} = widgets.{name}({args})\nex{i}.widget" for i, (name, args, _) in enumerate(EXPLORERS)]
-    cells += [f"floor({kind!r})" for _, kind in FLOORS]
+    cells += [f"floor({kind!r})" for _, kind in FLOORS] if floors else []
     return browser_lab.code_notebook(cells)
 
 
-def cases():
+def cases(floors: bool = True):
     """(name, cell, drag it?) of every timed case, in the order of :func:`notebook`'s cells."""
     out = [(cls, i + 1, True) for i, (cls, _, _) in enumerate(EXPLORERS)]
-    return out + [(name, len(EXPLORERS) + 1 + j, False) for j, (name, _) in enumerate(FLOORS)]
+    return out + [(name, len(EXPLORERS) + 1 + j, False) for j, (name, _) in enumerate(FLOORS) if floors]
 
 
 def _pct(xs, q):
@@ -163,12 +163,12 @@ def _pct(xs, q):
     return xs[lo] + (xs[hi] - xs[lo]) * (k - lo)
 
 
-def measure_backend(playwright, backend: str, pythonpath=None, presses=PRESSES, drags=DRAGS):
+def measure_backend(playwright, backend: str, pythonpath=None, presses=PRESSES, drags=DRAGS, floors=True):
     """Per explorer: key-press latencies (ms), drag results; plus the page's kernel errors."""
     results = {}
     with tempfile.TemporaryDirectory(prefix="camcourse-bench-") as tmp:
         name = f"bench-{backend}.ipynb"
-        with browser_lab.Lab(Path(tmp), {name: notebook(backend)}, pythonpath=pythonpath) as lab:
+        with browser_lab.Lab(Path(tmp), {name: notebook(backend, floors)}, pythonpath=pythonpath) as lab:
             browser = lab.launch(playwright)
             try:
                 page = browser.new_page(viewport=browser_lab.VIEWPORT)
@@ -178,7 +178,7 @@ def measure_backend(playwright, backend: str, pythonpath=None, presses=PRESSES, 
                 page.evaluate(browser_lab.INSTALL_PROBES)
                 where = browser_lab.kernel_run(page, "import camcourse.widgets as w; print(w.__file__)").strip()
                 print(f"  {backend}: the kernel runs {where}; load {os.getloadavg()[0]:.2f}", flush=True)
-                for cls, cell, dragged in cases():
+                for cls, cell, dragged in cases(floors):
                     handle = browser_lab.slider_handle(page, cell)
                     handle.scroll_into_view_if_needed()
                     page.wait_for_timeout(300)
@@ -282,6 +282,9 @@ def main(argv=None):
     parser.add_argument("--presses", type=int, default=PRESSES)
     parser.add_argument("--drags", type=int, default=DRAGS)
     parser.add_argument("--json", help="also write the raw figures to this file")
+    # The floor cases use the live pictures of today's explorers (live_png), which a
+    # copy from before issue 15 does not have.
+    parser.add_argument("--no-floors", action="store_true", help="time the explorers only")
     args = parser.parse_args(argv if argv is not None else [])
     # A SIGTERM (a timeout) unwinds through the finally blocks that stop the server, kernels and browser.
     signal.signal(signal.SIGTERM, _terminated)
@@ -302,7 +305,9 @@ def main(argv=None):
     browser = {}
     with sync_playwright() as p:
         for backend in args.backends.split(","):
-            browser[backend] = measure_backend(p, backend, args.pythonpath, args.presses, args.drags)
+            browser[backend] = measure_backend(
+                p, backend, args.pythonpath, args.presses, args.drags, floors=not args.no_floors
+            )
             if args.json:
                 Path(args.json).write_text(json.dumps({"kernel": kernel, "browser": browser, "load": os.getloadavg()}))
     report(kernel, browser)
