@@ -27,7 +27,9 @@ under the inline backend (a PNG per update) and once under ipympl
 
 The 1-minute load average is printed: on a shared 2-core machine the
 figures move with whatever else runs. ``--pythonpath DIR`` times another copy
-of camcourse (e.g. an export of an older commit) for before/after tables.
+of camcourse (e.g. an export of an older commit) for before/after tables; with
+``--no-floors`` for a copy from before the live pictures (the floor cases use
+``live_png``).
 
 Run: ``.venv/bin/python benchmarks/bench_browser.py`` (about 3 minutes); it
 prints a note and returns when Chromium or Playwright is missing.
