@@ -288,12 +288,11 @@ class _LiveFrame:
                 if not artist.get_visible():
                     continue
                 rgba = _opaque_rgba(artist)
-                place = rgba is not None and self._placement(artist, rgba)
-                if place and place not in self._maps:
-                    self._maps[place] = self._index_map(artist, renderer, rgba)
-                if not place or self._maps[place] is None:
+                # The page has no other way to draw an image: its map is found on first sight.
+                index = None if rgba is None else self._image_map(artist, renderer, rgba, at_once=True)
+                if index is None:
                     raise _Unsupported(f"image {artist!r}")
-                recorder.image(rgba, self._maps[place])
+                recorder.image(rgba, index)
             else:
                 artist.draw(recorder)
         self.fig.stale = False
@@ -315,15 +314,9 @@ class _LiveFrame:
         rgba = _opaque_rgba(artist)
         if rgba is None:
             return False
-        place = self._placement(artist, rgba)
-        if place not in self._maps:
-            # Finding a map costs two drawings: worth it for a placement that
-            # comes back (the Bayer zoom changes the image's shape), not for one seen once.
-            if place not in self._seen:
-                self._seen.add(place)
-                return False
-            self._maps[place] = self._index_map(artist, renderer, rgba)
-        index = self._maps[place]
+        # Finding a map costs two drawings: worth it for a placement that
+        # comes back (the Bayer zoom changes the image's shape), not for one seen once.
+        index = self._image_map(artist, renderer, rgba, at_once=False)
         if index is None:
             return False
         (r0, r1, c0, c1), rows, cols = index
@@ -331,10 +324,20 @@ class _LiveFrame:
         screen[r0:r1, c0:c1] = np.ascontiguousarray(rgba).view(np.uint32)[..., 0].take(rows, 0).take(cols, 1)
         return True
 
-    @staticmethod
-    def _placement(artist, rgba):
-        """The key of an image's index map: which image, its shape, extent and origin (what places its pixels)."""
-        return (id(artist), rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
+    def _image_map(self, artist, renderer, rgba, *, at_once):
+        """The index map (:meth:`_index_map`) of the image's placement, kept per placement; None if it has none.
+
+        A placement not seen before gets its map at once if ``at_once``,
+        else only when it comes back (None the first time).
+        """
+        # Which image, its shape, extent and origin: what places its pixels.
+        place = (id(artist), rgba.shape[:2], tuple(artist.get_extent()), artist.origin)
+        if place not in self._maps:
+            if not at_once and place not in self._seen:
+                self._seen.add(place)
+                return None
+            self._maps[place] = self._index_map(artist, renderer, rgba)
+        return self._maps[place]
 
     def _index_map(self, artist, renderer, rgba):
         """Where matplotlib puts each data pixel of ``artist``: (screen box, source rows, source columns), or None.
