@@ -542,3 +542,26 @@ def picture(page, cell: int) -> bytes | None:
 
     data = page.evaluate(PICTURE, cell)
     return base64.b64decode(data) if data else None
+
+
+def first_picture(page, cell: int, seconds: float = 10) -> bytes | None:
+    """The cell's picture once one is drawn (PNG bytes), or None after ``seconds``.
+
+    The page-drawn view decodes its background before its first drawing, so
+    just after a view opens (the slideshow's) its canvas may still be the
+    blank, transparent 300 x 150 of a new canvas; every explorer picture is opaque.
+    """
+    import io
+    import time
+
+    import numpy as np
+    from PIL import Image
+
+    deadline = time.monotonic() + seconds
+    while True:
+        png = picture(page, cell)
+        if png is not None and np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"))[..., 3].any():
+            return png
+        if time.monotonic() > deadline:
+            return None
+        time.sleep(0.1)

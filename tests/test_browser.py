@@ -156,7 +156,7 @@ def test_drag_ends_on_the_picture_of_the_final_value(tmp_path, backend):
             page.evaluate(browser_lab.INSTALL_PROBES)
             handle = browser_lab.slider_handle(page, 1)
             handle.scroll_into_view_if_needed()
-            first = browser_lab.picture(page, 1)
+            first = browser_lab.first_picture(page, 1)
             assert first is not None, "the explorer shows no picture"
 
             handle.focus()

@@ -197,7 +197,7 @@ def check_explorer_in_slideshow(
             slides = open_slideshow(page, context, cell)
             assert "/rise/" in slides.url, slides.url
             slides.evaluate(browser_lab.INSTALL_PROBES)
-            first = browser_lab.picture(slides, cell)
+            first = browser_lab.first_picture(slides, cell)
             assert first is not None, "the explorer shows no picture in the slideshow"
             before = _readout(slides, cell)
 
